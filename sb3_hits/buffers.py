@@ -1,0 +1,359 @@
+"""Replay buffer of one level of a hierarchy: HER for goals and for timed goals."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.her.goal_selection_strategy import KEY_TO_GOAL_STRATEGY, GoalSelectionStrategy
+from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+
+# (next_achieved_goal, desired_goal, actions, segment_steps) -> (rewards, terminals)
+GoalRewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+# (achieved_subgoal, subgoal) -> achieved?
+SubgoalAchievedFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+TIME_LEFT_KEY = "time_left"
+
+
+def normalized_time_left(time_left: np.ndarray | float, delta_t_max: float) -> np.ndarray:
+    """The lower level's time feature: ``2 · time_left / Δt_max − 1``."""
+    return np.asarray(2.0 * np.asarray(time_left, dtype=np.float64) / delta_t_max - 1.0, dtype=np.float32)
+
+
+class HierarchicalReplayBuffer(HerReplayBuffer):
+    """
+    Replay buffer of one level of a hierarchy, with hindsight goals computed in-process.
+
+    Differences to SB3's :class:`~stable_baselines3.HerReplayBuffer`:
+
+    - Transitions are stored one complete episode at a time (:meth:`add_episode`; :meth:`add` caches until the
+      episode ends), so the episodes of several environments never interleave and the indices that can be
+      sampled are known without scanning the buffer.
+    - Relabeled rewards *and dones* come from ``goal_reward_fn`` (SB3 copies the stored done); no round trip to
+      the environment.
+    - ``timed_goals=True`` (lower level of HiTS): an episode is one timed-subgoal segment, and a hindsight goal
+      ``n`` steps ahead relabels both the subgoal (the achieved subgoal ``n`` steps later) and the time left
+      (``n``), so the relabeled transition is terminal and rewarded exactly when ``n == 1``.
+    - ``future_offset=1`` takes hindsight goals only from strictly later transitions of the episode.
+    - Transitions added with ``hindsight=False`` (testing penalties) are only ever replayed as they are.
+
+    :param buffer_size: max number of transitions
+    :param observation_space: the level's Dict observation space
+    :param action_space: the level's action space
+    :param env: unused (hindsight rewards never go through the env); kept for SB3's signature
+    :param device: PyTorch device
+    :param n_envs: number of environments that call :meth:`add` (transitions are stored sequentially)
+    :param optimize_memory_usage: not supported (as in SB3's HER buffer)
+    :param handle_timeout_termination: bootstrap through transitions marked ``TimeLimit.truncated``
+    :param n_sampled_goal: hindsight transitions per real transition (HER's k)
+    :param goal_selection_strategy: ``"future"`` or ``"final"`` (``"episode"`` only without timed goals)
+    :param copy_info_dict: not supported (rewards are computed from goals and stored values)
+    :param timed_goals: relabel time together with the goal (lower level of HiTS)
+    :param delta_t_max: Δt_max, to normalize the relabeled time (required with ``timed_goals``)
+    :param future_offset: 0 to include the transition's own next achieved goal (SB3), 1 for strictly later ones
+    :param goal_reward_fn: ``(next_achieved_goal, desired_goal, actions, segment_steps) -> (rewards, terminals)``
+        for relabeled goals (required without ``timed_goals``)
+    :param subgoal_achieved_fn: ``(achieved_subgoal, subgoal) -> bool`` (required with ``timed_goals``)
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space,
+        env: VecEnv | None = None,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        n_sampled_goal: int = 4,
+        goal_selection_strategy: GoalSelectionStrategy | str = "future",
+        copy_info_dict: bool = False,
+        timed_goals: bool = False,
+        delta_t_max: float | None = None,
+        future_offset: int = 0,
+        goal_reward_fn: GoalRewardFn | None = None,
+        subgoal_achieved_fn: SubgoalAchievedFn | None = None,
+    ) -> None:
+        if optimize_memory_usage or copy_info_dict:
+            raise ValueError("HierarchicalReplayBuffer supports neither optimize_memory_usage nor copy_info_dict.")
+        # Storage is sequential (one column), whatever the number of envs that feed it; SB3's HER
+        # initializer is skipped because its per-slot info dicts cost gigabytes at the paper's buffer sizes.
+        DictReplayBuffer.__init__(
+            self,
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=1,
+            optimize_memory_usage=False,
+            handle_timeout_termination=handle_timeout_termination,
+        )
+        self.env = env
+        self.copy_info_dict = False
+        if isinstance(goal_selection_strategy, str):
+            goal_selection_strategy = KEY_TO_GOAL_STRATEGY[goal_selection_strategy.lower()]
+        self.goal_selection_strategy = goal_selection_strategy
+        if timed_goals:
+            if goal_selection_strategy == GoalSelectionStrategy.EPISODE:
+                raise ValueError("The 'episode' strategy makes no sense for timed goals; use 'future' or 'final'.")
+            if delta_t_max is None or delta_t_max <= 0:
+                raise ValueError("Timed-goal relabeling needs a positive `delta_t_max`.")
+            if TIME_LEFT_KEY not in observation_space.spaces:
+                raise ValueError(f"Timed-goal relabeling needs a '{TIME_LEFT_KEY}' observation key.")
+        if future_offset not in (0, 1):
+            raise ValueError(f"`future_offset` must be 0 or 1, got {future_offset}.")
+        self.n_sampled_goal = n_sampled_goal
+        self.her_ratio = 1 - (1.0 / (n_sampled_goal + 1))
+        self.timed_goals = timed_goals
+        self.delta_t_max = delta_t_max
+        self.future_offset = future_offset
+        self.goal_reward_fn = goal_reward_fn
+        self.subgoal_achieved_fn = subgoal_achieved_fn
+        self.n_feeding_envs = n_envs
+        self.hindsight = np.zeros((self.buffer_size, 1), dtype=bool)
+        self.segment_steps = np.zeros((self.buffer_size, 1), dtype=np.float32)
+        self.ep_start = np.zeros((self.buffer_size, 1), dtype=np.int64)
+        self.ep_length = np.zeros((self.buffer_size, 1), dtype=np.int64)
+        self._current_ep_start = np.zeros(1, dtype=np.int64)
+        # Positions right after `pos` that belong to a partly overwritten (so unsampleable) episode.
+        self._n_tail = 0
+        self._episode_caches: list[list[tuple[Any, ...]]] = [[] for _ in range(n_envs)]
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = super().__getstate__()
+        # Reward functions are bound to the algorithm; it attaches them again after loading.
+        state["goal_reward_fn"] = None
+        state["subgoal_achieved_fn"] = None
+        return state
+
+    @property
+    def n_sampleable(self) -> int:
+        """Number of transitions that :meth:`sample` can return."""
+        return self.buffer_size - self._n_tail if self.full else self.pos
+
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """
+        SB3's per-step interface: transitions of each env are cached and stored when its episode ends.
+
+        ``infos[i]`` may hold ``TimeLimit.truncated`` (bootstrap), ``hindsight`` (default True) and
+        ``segment_steps`` (default 1).
+        """
+        for env_index in range(self.n_feeding_envs):
+            info = infos[env_index]
+            self._episode_caches[env_index].append(
+                (
+                    {key: np.array(value[env_index]) for key, value in obs.items()},
+                    {key: np.array(value[env_index]) for key, value in next_obs.items()},
+                    np.array(action[env_index]),
+                    float(reward[env_index]),
+                    bool(done[env_index]),
+                    bool(info.get("TimeLimit.truncated", False)),
+                    bool(info.get("hindsight", True)),
+                    float(info.get("segment_steps", 1.0)),
+                )
+            )
+            if done[env_index]:
+                self._flush_cache(env_index)
+
+    def _flush_cache(self, env_index: int) -> None:
+        cache = self._episode_caches[env_index]
+        if not cache:
+            return
+        columns = list(zip(*cache))
+        self.add_episode(
+            observations={key: np.stack([obs[key] for obs in columns[0]]) for key in columns[0][0]},
+            next_observations={key: np.stack([obs[key] for obs in columns[1]]) for key in columns[1][0]},
+            actions=np.stack(columns[2]),
+            rewards=np.asarray(columns[3]),
+            dones=np.asarray(columns[4]),
+            timeouts=np.asarray(columns[5]),
+            hindsight=np.asarray(columns[6]),
+            segment_steps=np.asarray(columns[7]),
+        )
+        self._episode_caches[env_index] = []
+
+    def add_episode(
+        self,
+        observations: dict[str, np.ndarray],
+        next_observations: dict[str, np.ndarray],
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+        timeouts: np.ndarray | None = None,
+        hindsight: np.ndarray | None = None,
+        segment_steps: np.ndarray | None = None,
+    ) -> None:
+        """
+        Store one complete episode (for the lower level of HiTS: one timed-subgoal segment).
+
+        :param observations: per key, shape ``(length, *key_shape)``
+        :param next_observations: per key, shape ``(length, *key_shape)``
+        :param actions: shape ``(length, action_dim)``, in the policy's (scaled) action range
+        :param rewards: shape ``(length,)``
+        :param dones: shape ``(length,)``: terminal for this level (no bootstrap) or the episode's last step
+        :param timeouts: shape ``(length,)``: ends that must bootstrap (time limits, cut segments)
+        :param hindsight: shape ``(length,)``: whether the transition may get a hindsight goal
+        :param segment_steps: shape ``(length,)``: env steps the transition lasted (higher levels)
+        """
+        length = len(rewards)
+        if length == 0:
+            return
+        if length > self.buffer_size:
+            raise ValueError(f"An episode of {length} transitions does not fit a buffer of size {self.buffer_size}.")
+        positions = (self.pos + np.arange(length)) % self.buffer_size
+        self._invalidate_overwritten_tail(int(positions[-1]), length)
+        for key in self.observations:
+            self.observations[key][positions, 0] = observations[key].reshape(self.observations[key][positions, 0].shape)
+            self.next_observations[key][positions, 0] = next_observations[key].reshape(
+                self.next_observations[key][positions, 0].shape
+            )
+        self.actions[positions, 0] = np.asarray(actions).reshape((length, self.action_dim))
+        self.rewards[positions, 0] = rewards
+        self.dones[positions, 0] = dones
+        self.timeouts[positions, 0] = False if timeouts is None or not self.handle_timeout_termination else timeouts
+        self.hindsight[positions, 0] = True if hindsight is None else hindsight
+        self.segment_steps[positions, 0] = 1.0 if segment_steps is None else segment_steps
+        self.ep_start[positions, 0] = self.pos
+        self.ep_length[positions, 0] = length
+        if self.pos + length >= self.buffer_size:
+            self.full = True
+        self.pos = (self.pos + length) % self.buffer_size
+        self._current_ep_start[0] = self.pos
+
+    def _invalidate_overwritten_tail(self, last_position: int, length: int) -> None:
+        """Mark the rest of an old episode that the write ending at ``last_position`` cut into as unsampleable."""
+        old_length = int(self.ep_length[last_position, 0])
+        if old_length > 0:
+            old_start = int(self.ep_start[last_position, 0])
+            offset = (last_position - old_start) % self.buffer_size
+            tail = (old_start + np.arange(offset + 1, old_length)) % self.buffer_size
+            self.ep_length[tail, 0] = 0
+            self._n_tail = len(tail)
+        else:
+            # The write ends inside the previous tail (or in never-written space).
+            self._n_tail = max(self._n_tail - length, 0) if self.full else 0
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> DictReplayBufferSamples:  # type: ignore[override]
+        """
+        Sample real and hindsight transitions.
+
+        :param batch_size: number of transitions
+        :param env: VecNormalize to normalize observations (as in SB3)
+        :return: the samples, with hindsight goals, rewards and dones where relabeled
+        """
+        n_sampleable = self.n_sampleable
+        if n_sampleable == 0:
+            raise RuntimeError("Unable to sample before the end of the first episode (or segment) of this level.")
+        start = (self.pos + self._n_tail) if self.full else 0
+        batch_indices = (start + np.random.randint(0, n_sampleable, size=batch_size)) % self.buffer_size
+        observations = {key: value[batch_indices, 0].copy() for key, value in self.observations.items()}
+        next_observations = {key: value[batch_indices, 0].copy() for key, value in self.next_observations.items()}
+        actions = self.actions[batch_indices, 0]
+        rewards = self.rewards[batch_indices, 0].copy()
+        dones = self.dones[batch_indices, 0] * (1.0 - self.timeouts[batch_indices, 0])
+
+        future_indices, relabel = self._sample_future_indices(batch_indices)
+        if relabel.any():
+            relabeled = np.flatnonzero(relabel)
+            self._relabel(
+                relabeled, batch_indices[relabeled], future_indices[relabeled], observations, next_observations, rewards,
+                dones,
+            )
+
+        observations = self._normalize_obs(observations, env)  # type: ignore[assignment]
+        next_observations = self._normalize_obs(next_observations, env)  # type: ignore[assignment]
+        return DictReplayBufferSamples(
+            observations={key: self.to_torch(value) for key, value in observations.items()},
+            actions=self.to_torch(actions),
+            next_observations={key: self.to_torch(value) for key, value in next_observations.items()},
+            dones=self.to_torch(dones.astype(np.float32)).reshape(-1, 1),
+            rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
+        )
+
+    def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Choose, for HER's share of the batch, the transition whose achieved goal becomes the new goal.
+
+        :return: buffer positions of the chosen transitions, and which batch entries get relabeled
+        """
+        episode_start = self.ep_start[batch_indices, 0]
+        episode_length = self.ep_length[batch_indices, 0]
+        index_in_episode = (batch_indices - episode_start) % self.buffer_size
+        wants_hindsight = (np.random.uniform(size=len(batch_indices)) < self.her_ratio) & self.hindsight[batch_indices, 0]
+        if self.goal_selection_strategy == GoalSelectionStrategy.FUTURE:
+            first_candidate = index_in_episode + self.future_offset
+            has_candidate = first_candidate < episode_length
+            # Uniform integer in [first_candidate, episode_length) where that range is not empty.
+            span = np.maximum(episode_length - first_candidate, 1)
+            chosen = first_candidate + np.floor(np.random.uniform(size=len(batch_indices)) * span).astype(np.int64)
+        elif self.goal_selection_strategy == GoalSelectionStrategy.FINAL:
+            chosen = episode_length - 1
+            has_candidate = chosen >= index_in_episode + self.future_offset
+        else:  # episode
+            chosen = np.floor(np.random.uniform(size=len(batch_indices)) * episode_length).astype(np.int64)
+            has_candidate = np.ones(len(batch_indices), dtype=bool)
+        future_indices = (episode_start + chosen) % self.buffer_size
+        return future_indices, wants_hindsight & has_candidate
+
+    def _relabel(
+        self,
+        batch_positions: np.ndarray,
+        buffer_indices: np.ndarray,
+        future_indices: np.ndarray,
+        observations: dict[str, np.ndarray],
+        next_observations: dict[str, np.ndarray],
+        rewards: np.ndarray,
+        dones: np.ndarray,
+    ) -> None:
+        """Overwrite goals (and time), rewards and dones of the relabeled batch entries in place."""
+        new_goals = self.next_observations["achieved_goal"][future_indices, 0]
+        observations["desired_goal"][batch_positions] = new_goals
+        next_observations["desired_goal"][batch_positions] = new_goals
+        next_achieved = next_observations["achieved_goal"][batch_positions]
+        if self.timed_goals:
+            assert self.subgoal_achieved_fn is not None and self.delta_t_max is not None
+            # The new goal is due n steps after the transition's observation: n = 1 means at its next observation.
+            steps_ahead = ((future_indices - buffer_indices) % self.buffer_size + 1).astype(np.float64)
+            observations[TIME_LEFT_KEY][batch_positions] = normalized_time_left(steps_ahead, self.delta_t_max)[:, None]
+            next_observations[TIME_LEFT_KEY][batch_positions] = normalized_time_left(
+                steps_ahead - 1.0, self.delta_t_max
+            )[:, None]
+            due_now = steps_ahead == 1.0
+            achieved = due_now & self.subgoal_achieved_fn(next_achieved, new_goals)
+            rewards[batch_positions] = achieved.astype(np.float32)
+            dones[batch_positions] = due_now.astype(np.float32)
+        else:
+            if self.goal_reward_fn is None:
+                raise RuntimeError("HierarchicalReplayBuffer needs `goal_reward_fn` to relabel goals.")
+            new_rewards, terminals = self.goal_reward_fn(
+                next_achieved,
+                new_goals,
+                self.actions[buffer_indices, 0],
+                self.segment_steps[buffer_indices, 0],
+            )
+            rewards[batch_positions] = new_rewards
+            dones[batch_positions] = np.asarray(terminals, dtype=np.float32)
+
+    def truncate_last_trajectory(self) -> None:
+        """Store the transitions cached for unfinished episodes as truncated episodes (bootstrapped)."""
+        for env_index, cache in enumerate(self._episode_caches):
+            if cache:
+                last = cache[-1]
+                cache[-1] = (*last[:4], True, True, *last[6:])
+                self._flush_cache(env_index)

@@ -1,0 +1,566 @@
+"""What HiTS and HAC share: levels built from SB3 off-policy learners, their training, logging and saving."""
+
+from __future__ import annotations
+
+import io
+import pathlib
+import time
+from collections import deque
+from collections.abc import Iterable
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+from sb3_hits.buffers import HierarchicalReplayBuffer
+from sb3_hits.policies import obs_to_tensor, resolve_level_policy
+from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
+
+SelfHierarchical = TypeVar("SelfHierarchical", bound="HierarchicalAlgorithm")
+
+# Keys of a level's kwargs that the hierarchy consumes instead of passing them to the learner.
+_HIERARCHY_LEVEL_KEYS = ("gradient_steps", "learning_starts", "n_sampled_goal", "goal_selection_strategy")
+
+DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
+    "learning_rate": 3e-4,
+    "buffer_size": 1_000_000,
+    "batch_size": 256,
+    "tau": 0.005,
+    "ent_coef": "auto",
+    "policy_kwargs": {"net_arch": [64, 64]},
+}
+
+
+class SpacesEnv(gym.Env):
+    """An env that only carries spaces: lets SB3 build a level's learner without a real env."""
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space) -> None:
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        raise RuntimeError("A hierarchy level's learner is stepped by its hierarchy, not through an env.")
+
+
+class PrefixedLogger(Logger):
+    """Forwards a level learner's records to the hierarchy's logger under a prefix such as ``high/``."""
+
+    def __init__(self, parent: Logger, prefix: str) -> None:
+        super().__init__(folder=parent.get_dir(), output_formats=[])
+        self.parent = parent
+        self.prefix = prefix
+        self.level = parent.level
+
+    def record(self, key: str, value: Any, exclude: str | tuple[str, ...] | None = None) -> None:
+        self.parent.record(self.prefix + key, value, exclude)
+
+    def record_mean(self, key: str, value: Any, exclude: str | tuple[str, ...] | None = None) -> None:
+        self.parent.record_mean(self.prefix + key, value, exclude)
+
+    def dump(self, step: int = 0) -> None:
+        # The hierarchy dumps all levels at once.
+        pass
+
+
+def episode_length_from_env(env: VecEnv | None) -> int | None:
+    """The time limit T of the (first) env, read from its registration spec."""
+    if env is None:
+        return None
+    for attribute in ("_max_episode_steps", "spec"):
+        try:
+            value = env.get_attr(attribute, indices=[0])[0]
+        except AttributeError:
+            continue
+        if attribute == "spec":
+            value = None if value is None else value.max_episode_steps
+        if value is not None:
+            return int(value)
+    return None
+
+
+class HierarchicalAlgorithm(BaseAlgorithm):
+    """
+    Base of the hierarchical algorithms: a stack of levels, each an SB3 off-policy learner (SAC by default)
+    with its own :class:`~sb3_hits.buffers.HierarchicalReplayBuffer`. Level 0 acts in the env; level ``i > 0``
+    emits (timed) subgoals for level ``i - 1``. Subclasses define the levels' spaces and the rollout.
+
+    :param policy: ``"MultiInputPolicy"`` (each learner's own) or a policy class used at every level
+    :param env: the env (goal-based Gymnasium env, env id or VecEnv)
+    :param n_levels: number of levels
+    :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
+    :param level_classes: per level (lowest first), the SB3 off-policy class; default SAC everywhere
+    :param level_kwargs: per level (lowest first), keyword arguments of its learner (``learning_rate``,
+        ``buffer_size``, ``batch_size``, ``tau``, ``gamma``, ``ent_coef``, ``target_entropy``, ``policy_kwargs``,
+        ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
+        (env steps of uniform random actions without training), ``n_sampled_goal`` (HER's k) and
+        ``goal_selection_strategy``
+    :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
+    :param train_freq: train every ``train_freq`` env steps; ``None`` trains after every finished episode
+    :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
+    :param testing_fraction: share of subgoals tested (the levels below act deterministically)
+    :param random_action_fraction: share of actions drawn uniformly at every level during training
+    :param stats_window_size: episodes and segments averaged in the rollout logs
+    :param tensorboard_log: TensorBoard log folder
+    :param verbose: verbosity
+    :param seed: seed of all random number generators
+    :param device: PyTorch device
+    :param _init_setup_model: build the levels at construction
+    """
+
+    policy_aliases: ClassVar[dict[str, Any]] = {"MultiInputPolicy": "MultiInputPolicy"}
+    _level_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        policy: str | type,
+        env: GymEnv | str | None,
+        n_levels: int,
+        subgoal_spec: SubgoalSpec | None = None,
+        level_classes: list[type[OffPolicyAlgorithm]] | None = None,
+        level_kwargs: list[dict[str, Any] | None] | None = None,
+        learner_kwargs: dict[str, Any] | None = None,
+        train_freq: int | None = None,
+        max_episode_steps: int | None = None,
+        testing_fraction: float = 0.3,
+        random_action_fraction: float = 0.05,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(
+            policy,  # type: ignore[arg-type]
+            env,
+            learning_rate=3e-4,  # each level has its own; see level_kwargs
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+            supported_action_spaces=(spaces.Box,),
+        )
+        if n_levels < 2:
+            raise ValueError(f"A hierarchy needs at least 2 levels, got n_levels={n_levels}.")
+        self.n_levels = n_levels
+        self.level_classes = list(level_classes) if level_classes is not None else [SAC] * n_levels
+        self.level_kwargs = [dict(kwargs or {}) for kwargs in (level_kwargs or [None] * n_levels)]
+        if len(self.level_classes) != n_levels or len(self.level_kwargs) != n_levels:
+            raise ValueError(
+                f"level_classes and level_kwargs need one entry per level ({n_levels}), got "
+                f"{len(self.level_classes)} and {len(self.level_kwargs)}."
+            )
+        self.learner_kwargs = dict(learner_kwargs or {})
+        if train_freq is not None and train_freq < 1:
+            raise ValueError(f"train_freq must be a positive number of env steps or None, got {train_freq}.")
+        self.train_freq = train_freq
+        for name, fraction in (("testing_fraction", testing_fraction), ("random_action_fraction", random_action_fraction)):
+            if not 0.0 <= fraction <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {fraction}.")
+        self.testing_fraction = testing_fraction
+        self.random_action_fraction = random_action_fraction
+        self.max_episode_steps = max_episode_steps
+        self.subgoal_spec = subgoal_spec
+        self._level_states: list[dict[str, Any]] | None = None
+        self._rollout: Any = None
+        if self.env is not None:
+            check_goal_observation_space(self.observation_space)
+            if self.subgoal_spec is None:
+                self.subgoal_spec = SubgoalSpec.from_env(self.env)
+            self.subgoal_spec.check_observation_space(self.observation_space)
+            if self.max_episode_steps is None:
+                self.max_episode_steps = episode_length_from_env(self.env)
+            self._check_compute_reward(self.env)
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _check_compute_reward(env: VecEnv) -> None:
+        try:
+            has_compute_reward = env.has_attr("compute_reward")
+        except AttributeError:
+            has_compute_reward = False
+        if not has_compute_reward:
+            raise ValueError(
+                "The environment has no `compute_reward(achieved_goal, desired_goal, info)` method. Hierarchical "
+                "agents recompute rewards for hindsight goals; implement it on the env (vectorised over a batch)."
+            )
+
+    def _split_level_kwargs(self, level: int) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Merge defaults, shared and per-level kwargs; split off what the hierarchy consumes."""
+        merged = {**DEFAULT_LEVEL_KWARGS, **self._default_level_kwargs(level), **self.learner_kwargs}
+        merged.update(self.level_kwargs[level])
+        hierarchy = {key: merged.pop(key) for key in _HIERARCHY_LEVEL_KEYS if key in merged}
+        return merged, hierarchy
+
+    def _default_level_kwargs(self, level: int) -> dict[str, Any]:
+        """Per-level defaults of a subclass (e.g. the discount)."""
+        return {}
+
+    def _make_learner(
+        self,
+        level: int,
+        observation_space: spaces.Dict,
+        action_space: spaces.Box,
+        negative_critic: bool,
+        buffer_kwargs: dict[str, Any],
+    ) -> OffPolicyAlgorithm:
+        """Build one level's SB3 learner with its hierarchical replay buffer."""
+        learner_class = self.level_classes[level]
+        kwargs, hierarchy = self._split_level_kwargs(level)
+        buffer_kwargs = {
+            "n_sampled_goal": hierarchy.get("n_sampled_goal", 3),
+            "goal_selection_strategy": hierarchy.get("goal_selection_strategy", "future"),
+            **buffer_kwargs,
+        }
+        policy_class = resolve_level_policy(learner_class, self.policy_class, negative_critic)
+        spaces_env = DummyVecEnv([lambda: SpacesEnv(observation_space, action_space)])
+        try:
+            learner = learner_class(
+                policy_class,
+                spaces_env,
+                learning_starts=0,
+                replay_buffer_class=HierarchicalReplayBuffer,
+                replay_buffer_kwargs=buffer_kwargs,
+                device=self.device,
+                verbose=0,
+                seed=None,
+                **kwargs,
+            )
+        except TypeError as error:
+            raise TypeError(
+                f"Invalid keyword argument for level {level} ({learner_class.__name__}): {error}. Check "
+                "`learner_kwargs` / `level_kwargs` (hierarchy keys are "
+                f"{', '.join(_HIERARCHY_LEVEL_KEYS)})."
+            ) from error
+        learner._hierarchy_gradient_steps = float(hierarchy.get("gradient_steps", 1.0))  # type: ignore[attr-defined]
+        learner._hierarchy_learning_starts = int(hierarchy.get("learning_starts", 0))  # type: ignore[attr-defined]
+        learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
+        return learner
+
+    @property
+    def levels(self) -> list[OffPolicyAlgorithm]:
+        """The levels' learners, lowest first."""
+        return [getattr(self, f"level_{level}") for level in range(self.n_levels)]
+
+    def _restore_level_states(self) -> None:
+        if self._level_states is None:
+            return
+        for learner, state in zip(self.levels, self._level_states):
+            for key, value in state.items():
+                setattr(learner, key, value)
+
+    def _collect_level_states(self) -> None:
+        self._level_states = [
+            {
+                "_n_updates": learner._n_updates,
+                "num_timesteps": learner.num_timesteps,
+                "_gradient_step_credit": learner._gradient_step_credit,  # type: ignore[attr-defined]
+            }
+            for learner in self.levels
+        ]
+
+    # ------------------------------------------------------------------ saving
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            *(f"level_{level}" for level in range(self.n_levels)),
+            "_rollout",
+            "_env_compute_reward",
+        ]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts: list[str] = []
+        variables: list[str] = []
+        for level, learner in enumerate(self.levels):
+            level_state_dicts, level_variables = learner._get_torch_save_params()
+            state_dicts += [f"level_{level}.{name}" for name in level_state_dicts]
+            variables += [f"level_{level}.{name}" for name in level_variables]
+        return state_dicts, variables
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """Save every level (networks, optimizers, entropy coefficients) and the hierarchy's settings in one zip."""
+        self._collect_level_states()
+        super().save(path, exclude=exclude, include=include)
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """
+        Save the replay buffers of every level in one pickle file.
+
+        :param path: file path (``.pkl`` is appended if missing)
+        """
+        save_to_pkl(path, {f"level_{level}": learner.replay_buffer for level, learner in enumerate(self.levels)})
+
+    def load_replay_buffer(
+        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
+    ) -> None:
+        """
+        Load the replay buffers of every level saved by :meth:`save_replay_buffer`.
+
+        :param path: file path
+        :param truncate_last_traj: kept for SB3's signature; buffers only ever hold complete episodes
+        """
+        buffers = load_from_pkl(path, self.verbose)
+        expected = {f"level_{level}" for level in range(self.n_levels)}
+        if not isinstance(buffers, dict) or set(buffers) != expected:
+            raise ValueError(f"{path} does not hold the replay buffers of a {self.n_levels}-level hierarchy.")
+        for level, learner in enumerate(self.levels):
+            buffer = buffers[f"level_{level}"]
+            assert isinstance(buffer, HierarchicalReplayBuffer)
+            buffer.device = self.device
+            learner.replay_buffer = buffer
+        self._attach_buffer_functions()
+
+    def _attach_buffer_functions(self) -> None:
+        """(Re)attach the reward functions that buffers need for hindsight goals."""
+
+    # ------------------------------------------------------------------ env
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset=force_reset)
+        assert self.env is not None
+        self._check_compute_reward(self.env)
+        self._rollout = None
+        self._resolve_compute_reward()
+
+    def _resolve_compute_reward(self) -> None:
+        """Find the env's ``compute_reward``: called in-process for a DummyVecEnv, through ``env_method`` else."""
+        env = self.env
+        self._env_compute_reward = None
+        if isinstance(env, DummyVecEnv):
+            self._env_compute_reward = env.envs[0].unwrapped.compute_reward  # type: ignore[attr-defined]
+
+    def compute_env_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        """The env's vectorised ``compute_reward`` on a batch of goals."""
+        compute_reward = getattr(self, "_env_compute_reward", None)
+        if compute_reward is not None:
+            return np.asarray(compute_reward(achieved_goal, desired_goal, None), dtype=np.float32)
+        if self.env is None:
+            raise RuntimeError("Rewards of hindsight goals need the env: call `set_env(env)` first.")
+        return np.asarray(self.env.env_method("compute_reward", achieved_goal, desired_goal, None, indices=[0])[0])
+
+    # ------------------------------------------------------------------ acting
+    @staticmethod
+    def _select(observation: dict[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
+        return {key: value[indices] for key, value in observation.items()}
+
+    def _level_actions(
+        self,
+        level: int,
+        observation: dict[str, np.ndarray],
+        deterministic: np.ndarray | bool,
+        explore: bool,
+    ) -> np.ndarray:
+        """
+        Actions of one level in its squashed range [-1, 1] for a batch of observations.
+
+        :param level: the level
+        :param observation: the level's batched Dict observation
+        :param deterministic: per entry (or for all), whether to take the mean action
+        :param explore: training: uniform actions before ``learning_starts`` and for the random-action share
+        :return: scaled actions
+        """
+        learner = self.levels[level]
+        n_actions = len(next(iter(observation.values())))
+        action_dim = int(np.prod(learner.action_space.shape))
+        deterministic_mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (n_actions,))
+        if explore and self.num_timesteps < learner._hierarchy_learning_starts:  # type: ignore[attr-defined]
+            return self._rng.uniform(-1.0, 1.0, size=(n_actions, action_dim)).astype(np.float32)
+        actions = np.empty((n_actions, action_dim), dtype=np.float32)
+        with th.no_grad():
+            tensor_obs = obs_to_tensor(observation, self.device)
+            for mode in (False, True):
+                rows = np.flatnonzero(deterministic_mask == mode)
+                if len(rows) == 0:
+                    continue
+                rows_obs = tensor_obs if len(rows) == n_actions else {k: v[rows] for k, v in tensor_obs.items()}
+                actions[rows] = learner.policy._predict(rows_obs, deterministic=mode).cpu().numpy().reshape(len(rows), -1)
+        if explore:
+            stochastic_rows = ~deterministic_mask
+            if learner.action_noise is not None and stochastic_rows.any():
+                actions[stochastic_rows] = np.clip(actions[stochastic_rows] + learner.action_noise(), -1.0, 1.0)
+            random_rows = stochastic_rows & (self._rng.uniform(size=n_actions) < self.random_action_fraction)
+            if random_rows.any():
+                actions[random_rows] = self._rng.uniform(-1.0, 1.0, size=(int(random_rows.sum()), action_dim))
+        return actions
+
+    def _env_actions(self, scaled_actions: np.ndarray) -> np.ndarray:
+        """Map level 0's squashed actions onto the env's action space."""
+        return self.level_0.policy.unscale_action(scaled_actions)  # type: ignore[attr-defined]
+
+    # ------------------------------------------------------------------ training
+    def _setup_model(self) -> None:
+        if self.subgoal_spec is None:
+            raise ValueError("No subgoal spec: pass `subgoal_spec=` or an env with `subgoal_spec`.")
+        self.set_random_seed(self.seed)
+        self._rng = np.random.default_rng(self.seed)
+        self._build_levels()
+        self._restore_level_states()
+        self._attach_buffer_functions()
+        self._resolve_compute_reward()
+
+    def _build_levels(self) -> None:
+        raise NotImplementedError
+
+    def _train_levels(self, env_steps: int) -> None:
+        """Give every level ``gradient_steps · env_steps`` more gradient steps (fractions carried over)."""
+        for level, learner in enumerate(self.levels):
+            learner._gradient_step_credit += learner._hierarchy_gradient_steps * env_steps  # type: ignore[attr-defined]
+            if self.num_timesteps < learner._hierarchy_learning_starts:  # type: ignore[attr-defined]
+                learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
+                continue
+            buffer = learner.replay_buffer
+            assert isinstance(buffer, HierarchicalReplayBuffer)
+            gradient_steps = int(learner._gradient_step_credit)  # type: ignore[attr-defined]
+            if gradient_steps == 0 or buffer.n_sampleable == 0:
+                continue
+            learner._gradient_step_credit -= gradient_steps  # type: ignore[attr-defined]
+            learner._current_progress_remaining = self._current_progress_remaining
+            learner.train(gradient_steps=gradient_steps, batch_size=learner.batch_size)
+            learner.num_timesteps = self.num_timesteps
+
+    def _set_level_loggers(self) -> None:
+        for level, learner in enumerate(self.levels):
+            learner.set_logger(PrefixedLogger(self.logger, f"{self._level_names[level]}/"))
+
+    def learn(
+        self: SelfHierarchical,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfHierarchical:
+        """
+        Train the hierarchy.
+
+        :param total_timesteps: env steps to train for
+        :param callback: callback(s) called after every env step (of all envs)
+        :param log_interval: dump the logs every ``log_interval`` finished episodes
+        :param tb_log_name: TensorBoard run name
+        :param reset_num_timesteps: start counting steps (and episodes) from zero
+        :param progress_bar: show a progress bar (tqdm / rich)
+        :return: the trained model
+        """
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        if reset_num_timesteps or self._rollout is None:
+            self._rollout = self._new_rollout()
+        self._set_level_loggers()
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None
+        steps_since_training = 0
+        episodes_at_last_dump = self._episode_num
+        callback.on_rollout_start()
+        while self.num_timesteps < total_timesteps:
+            episodes_ended = self._rollout_step()
+            self.num_timesteps += self.env.num_envs
+            steps_since_training += self.env.num_envs
+            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+            callback.update_locals(locals())
+            if not callback.on_step():
+                break
+            train_now = (
+                steps_since_training >= self.train_freq if self.train_freq is not None else episodes_ended > 0
+            )
+            if train_now:
+                callback.on_rollout_end()
+                self._train_levels(steps_since_training)
+                steps_since_training = 0
+                callback.on_rollout_start()
+            if log_interval and self._episode_num - episodes_at_last_dump >= log_interval:
+                episodes_at_last_dump = self._episode_num
+                self._dump_logs()
+        callback.on_rollout_end()
+        callback.on_training_end()
+        return self
+
+    def _new_rollout(self) -> Any:
+        raise NotImplementedError
+
+    def _rollout_step(self) -> int:
+        """Advance every env by one step; return the number of episodes that ended."""
+        raise NotImplementedError
+
+    def _record_hierarchy_stats(self) -> None:
+        """Log a subclass's hierarchy metrics (subgoal achievement rate, ...)."""
+
+    def _dump_logs(self) -> None:
+        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
+        elapsed = max((time.time_ns() - self.start_time) / 1e9, 1e-9)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
+        self.logger.record("time/episodes", self._episode_num, exclude="tensorboard")
+        if len(self.ep_info_buffer) > 0:
+            self.logger.record("rollout/ep_rew_mean", float(np.mean([info["r"] for info in self.ep_info_buffer])))
+            self.logger.record("rollout/ep_len_mean", float(np.mean([info["l"] for info in self.ep_info_buffer])))
+        if len(self.ep_success_buffer) > 0:
+            self.logger.record("rollout/success_rate", float(np.mean(self.ep_success_buffer)))
+        self._record_hierarchy_stats()
+        self.logger.record("time/fps", fps)
+        self.logger.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(step=self.num_timesteps)
+
+    def _end_episode_stats(self, episode_return: float, episode_length: int, success: bool) -> None:
+        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
+        self.ep_info_buffer.append({"r": episode_return, "l": episode_length, "t": time.time() - self.start_time / 1e9})
+        self.ep_success_buffer.append(float(success))
+        self._episode_num += 1
+
+    @staticmethod
+    def _terminal_observations(
+        new_obs: dict[str, np.ndarray], dones: np.ndarray, infos: list[dict[str, Any]]
+    ) -> dict[str, np.ndarray]:
+        """The true next observations: the VecEnv has already reset envs that are done."""
+        next_obs = {key: value.copy() for key, value in new_obs.items()}
+        for env_index in np.flatnonzero(dones):
+            terminal = infos[env_index].get("terminal_observation")
+            if terminal is not None:
+                for key in next_obs:
+                    next_obs[key][env_index] = terminal[key]
+        return next_obs
+
+    def _reset_env(self, env_index: int) -> dict[str, np.ndarray]:
+        """Reset one env of the VecEnv (the hierarchy ended its episode, e.g. for the subgoal budget)."""
+        assert self.env is not None
+        result = self.env.env_method("reset", indices=[env_index])[0]
+        observation = result[0] if isinstance(result, tuple) else result
+        return {key: np.asarray(value) for key, value in observation.items()}
+
+
+class RolloutStats:
+    """Windows of per-segment statistics for the hierarchy's logs."""
+
+    def __init__(self, window: int) -> None:
+        self.subgoal_achieved: deque[float] = deque(maxlen=window)
+        self.delta_t: deque[float] = deque(maxlen=window)
+        self.testing_missed: deque[float] = deque(maxlen=window)
+
+    def record(self, logger: Logger, prefix: str = "hierarchy/") -> None:
+        for name, values in (
+            ("subgoal_achievement_rate", self.subgoal_achieved),
+            ("mean_delta_t", self.delta_t),
+            ("testing_penalty_rate", self.testing_missed),
+        ):
+            if values:
+                logger.record(prefix + name, float(np.mean(values)))

@@ -1,0 +1,556 @@
+"""HiTS: hierarchical reinforcement learning with timed subgoals (Gürtler, Büchler, Martius, NeurIPS 2021)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.type_aliases import GymEnv
+from stable_baselines3.common.utils import is_vectorized_observation
+
+from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer
+from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
+from sb3_hits.subgoals import SubgoalSpec
+from sb3_hits.wrappers import timed_goal_observation, timed_goal_observation_space
+
+RewardForm = Literal["released", "summed"]
+
+
+@dataclass
+class _Segment:
+    """One env's current timed subgoal and the transitions collected while pursuing it."""
+
+    high_observation: dict[str, np.ndarray] = field(default_factory=dict)
+    high_action: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float32))
+    delta_t: float = 0.0
+    testing: bool = False
+    steps: int = 0
+    env_reward: float = 0.0
+    low_transitions: list[tuple[Any, ...]] = field(default_factory=list)
+
+
+@dataclass
+class _EnvState:
+    """Everything the hierarchy tracks for one env of the VecEnv."""
+
+    segment: _Segment = field(default_factory=_Segment)
+    subgoals_used: int = 0
+    episode_return: float = 0.0
+    episode_length: int = 0
+    episode_success: bool = False
+    high_transitions: list[tuple[Any, ...]] = field(default_factory=list)
+    penalty_transitions: list[tuple[Any, ...]] = field(default_factory=list)
+
+
+class _HiTSRollout:
+    """Per-env state of a HiTS rollout, kept in one place: arrays for the batched parts, one record per env."""
+
+    def __init__(self, n_envs: int, subgoal_dim: int, window: int) -> None:
+        self.subgoal = np.zeros((n_envs, subgoal_dim), dtype=np.float32)
+        self.time_left = np.zeros(n_envs, dtype=np.float64)  # <= 0: a new timed subgoal is needed
+        self.testing = np.zeros(n_envs, dtype=bool)
+        self.envs = [_EnvState() for _ in range(n_envs)]
+        self.stats = RolloutStats(window)
+
+
+class HiTS(HierarchicalAlgorithm):
+    """
+    Hierarchical reinforcement learning with timed subgoals (HiTS), two levels.
+
+    The higher level (``high``, level 1) observes the env observation and goal and emits timed subgoals
+    ``(g, Δt)``; the lower level (``low``, level 0) observes its part of the state, ``g`` and the time left, and
+    acts in the env for exactly ``max(1, ⌈Δt⌉)`` steps. It is rewarded 1 when the subgoal is achieved at the step
+    the time runs out. Both levels are SB3 off-policy learners (SAC by default) with hindsight action relabeling,
+    testing transitions and (timed) HER.
+
+    :param policy: ``"MultiInputPolicy"`` or a policy class used at both levels
+    :param env: a goal-based env declaring ``subgoal_spec`` (or pass ``subgoal_spec``), an env id or a VecEnv
+    :param subgoal_budget: timed subgoals per episode; the episode ends when they are used up.
+        ``None``: no budget (then ``delta_t_max`` is required)
+    :param delta_t_max: Δt_max (default: T / subgoal_budget)
+    :param delta_t_min: Δt_min, the shortest Δt the higher level may choose
+    :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
+    :param high_class: SB3 off-policy class of the higher level (SAC, TD3, TQC, ...)
+    :param low_class: SB3 off-policy class of the lower level
+    :param high_kwargs: keyword arguments of the higher level's learner, plus ``gradient_steps``,
+        ``learning_starts``, ``n_sampled_goal``, ``goal_selection_strategy`` (see :class:`HierarchicalAlgorithm`)
+    :param low_kwargs: the same for the lower level
+    :param learner_kwargs: keyword arguments shared by both levels
+    :param high_reward: ``"released"``: ``(0 if the env goal is achieved at the segment's end else -1) − w·Δt/Δt_max``
+        (the form the paper's numbers were produced with); ``"summed"``: the env rewards summed over the segment
+        minus ``subgoal_cost`` (paper Eq. 4)
+    :param delta_t_cost: w of the released form
+    :param subgoal_cost: c of Eq. 4
+    :param testing_penalty: reward of the extra transition stored when a tested subgoal is missed
+        (default: −subgoal_budget)
+    :param deterministic_testing: the lower level acts deterministically while a subgoal is tested (the paper);
+        ``False`` reproduces the released code, where it stayed stochastic
+    :param squash_high_critic: squash the higher level's critic to (-∞, 0) (rewards are ≤ 0)
+    :param train_freq: train every ``train_freq`` env steps; ``None`` after every finished episode
+    :param max_episode_steps: T (default: from the env's registration)
+    :param testing_fraction: share of tested timed subgoals
+    :param random_action_fraction: share of uniform random actions at each level during training
+    :param stats_window_size: window of the rollout logs
+    :param tensorboard_log: TensorBoard log folder
+    :param verbose: verbosity
+    :param seed: seed
+    :param device: PyTorch device
+    :param _init_setup_model: build the levels at construction
+    """
+
+    _level_names: ClassVar[tuple[str, ...]] = ("low", "high")
+
+    def __init__(
+        self,
+        policy: str | type,
+        env: GymEnv | str | None,
+        subgoal_budget: int | None = 10,
+        delta_t_max: float | None = None,
+        delta_t_min: float = 0.0,
+        subgoal_spec: SubgoalSpec | None = None,
+        high_class: type[OffPolicyAlgorithm] | None = None,
+        low_class: type[OffPolicyAlgorithm] | None = None,
+        high_kwargs: dict[str, Any] | None = None,
+        low_kwargs: dict[str, Any] | None = None,
+        learner_kwargs: dict[str, Any] | None = None,
+        high_reward: RewardForm = "released",
+        delta_t_cost: float = 0.0,
+        subgoal_cost: float = 1.0,
+        testing_penalty: float | None = None,
+        deterministic_testing: bool = True,
+        squash_high_critic: bool = True,
+        train_freq: int | None = None,
+        max_episode_steps: int | None = None,
+        testing_fraction: float = 0.3,
+        random_action_fraction: float = 0.05,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        from stable_baselines3 import SAC
+
+        super().__init__(
+            policy,
+            env,
+            n_levels=2,
+            subgoal_spec=subgoal_spec,
+            level_classes=[low_class or SAC, high_class or SAC],
+            level_kwargs=[low_kwargs, high_kwargs],
+            learner_kwargs=learner_kwargs,
+            train_freq=train_freq,
+            max_episode_steps=max_episode_steps,
+            testing_fraction=testing_fraction,
+            random_action_fraction=random_action_fraction,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+        )
+        if subgoal_budget is not None and subgoal_budget < 1:
+            raise ValueError(f"subgoal_budget must be at least 1 (or None for no budget), got {subgoal_budget}.")
+        if high_reward not in ("released", "summed"):
+            raise ValueError(f"high_reward must be 'released' or 'summed', got {high_reward!r}.")
+        self.subgoal_budget = subgoal_budget
+        self.delta_t_min = float(delta_t_min)
+        self.delta_t_max = delta_t_max
+        self.high_reward = high_reward
+        self.delta_t_cost = float(delta_t_cost)
+        self.subgoal_cost = float(subgoal_cost)
+        self.testing_penalty = testing_penalty
+        self.deterministic_testing = deterministic_testing
+        self.squash_high_critic = squash_high_critic
+        if _init_setup_model:
+            self._resolve_time_scales()
+            self._setup_model()
+
+    def _resolve_time_scales(self) -> None:
+        """Δt_max from T / budget and the testing penalty from the budget, with clear errors."""
+        if self.delta_t_max is None:
+            if self.subgoal_budget is None:
+                raise ValueError("Without a subgoal budget, pass `delta_t_max` (the longest Δt in env steps).")
+            if self.max_episode_steps is None:
+                raise ValueError(
+                    "Cannot derive delta_t_max = T / subgoal_budget: the env has no registered time limit. Pass "
+                    "`delta_t_max=` or `max_episode_steps=`."
+                )
+            self.delta_t_max = self.max_episode_steps / self.subgoal_budget
+        if self.delta_t_max < 1:
+            raise ValueError(
+                f"delta_t_max must be at least 1 env step, got {self.delta_t_max}. Raise delta_t_max (or T) or lower "
+                "subgoal_budget."
+            )
+        if not 0.0 <= self.delta_t_min < self.delta_t_max:
+            raise ValueError(f"delta_t_min must lie in [0, delta_t_max={self.delta_t_max}), got {self.delta_t_min}.")
+        if self.testing_penalty is None:
+            self.testing_penalty = -float(self.subgoal_budget if self.subgoal_budget is not None else 10)
+
+    # ------------------------------------------------------------------ levels
+    @property
+    def high(self) -> OffPolicyAlgorithm:
+        """The higher level's learner (level 1)."""
+        return self.level_1
+
+    @property
+    def low(self) -> OffPolicyAlgorithm:
+        """The lower level's learner (level 0)."""
+        return self.level_0
+
+    def _default_level_kwargs(self, level: int) -> dict[str, Any]:
+        return {"gamma": 0.99 if level == 0 else 0.97}
+
+    def _build_levels(self) -> None:
+        assert self.subgoal_spec is not None and self.delta_t_max is not None
+        assert isinstance(self.observation_space, spaces.Dict) and isinstance(self.action_space, spaces.Box)
+        spec = self.subgoal_spec
+        low_space = timed_goal_observation_space(spec, self.observation_space, self.delta_t_max)
+        low_action_space = self.action_space
+        self.level_0 = self._make_learner(
+            0,
+            low_space,
+            low_action_space,
+            negative_critic=False,
+            buffer_kwargs={"timed_goals": True, "delta_t_max": self.delta_t_max, "future_offset": 0},
+        )
+        high_action_space = spaces.Box(-1.0, 1.0, shape=(spec.subgoal_dim + 1,), dtype=np.float32)
+        self.level_1 = self._make_learner(
+            1,
+            self.observation_space,
+            high_action_space,
+            negative_critic=self.squash_high_critic,
+            buffer_kwargs={"future_offset": 1},
+        )
+
+    def _attach_buffer_functions(self) -> None:
+        assert self.subgoal_spec is not None
+        low_buffer, high_buffer = self.level_0.replay_buffer, self.level_1.replay_buffer
+        assert isinstance(low_buffer, HierarchicalReplayBuffer) and isinstance(high_buffer, HierarchicalReplayBuffer)
+        low_buffer.subgoal_achieved_fn = self.subgoal_spec.is_achieved
+        high_buffer.goal_reward_fn = self.high_level_reward
+
+    # ------------------------------------------------------------------ timed subgoals
+    def decode_delta_t(self, scaled_delta_t: np.ndarray) -> np.ndarray:
+        """Δt from the last component of the higher level's action in [-1, 1]: affine onto [Δt_min, Δt_max]."""
+        assert self.delta_t_max is not None
+        fraction = 0.5 * (np.clip(scaled_delta_t, -1.0, 1.0) + 1.0)
+        return self.delta_t_min + fraction * (self.delta_t_max - self.delta_t_min)
+
+    def encode_delta_t(self, delta_t: np.ndarray | float) -> np.ndarray:
+        """Inverse of :meth:`decode_delta_t`."""
+        assert self.delta_t_max is not None
+        fraction = (np.asarray(delta_t, dtype=np.float64) - self.delta_t_min) / (self.delta_t_max - self.delta_t_min)
+        return np.clip(2.0 * fraction - 1.0, -1.0, 1.0).astype(np.float32)
+
+    def decode_timed_subgoal(self, scaled_action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Subgoal and Δt of (a batch of) higher-level actions in [-1, 1].
+
+        :param scaled_action: shape ``(..., subgoal_dim + 1)``
+        :return: subgoals ``(..., subgoal_dim)`` and Δt ``(...)``
+        """
+        assert self.subgoal_spec is not None
+        return self.subgoal_spec.unscale(scaled_action[..., :-1]), self.decode_delta_t(scaled_action[..., -1])
+
+    def high_level_reward(
+        self,
+        achieved_goal: np.ndarray,
+        desired_goal: np.ndarray,
+        scaled_actions: np.ndarray,
+        segment_steps: np.ndarray,
+        env_reward_sum: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Reward and terminal flag of higher-level transitions.
+
+        :param achieved_goal: the env's achieved goals at the segments' ends, shape ``(n, goal_dim)``
+        :param desired_goal: the env goals, shape ``(n, goal_dim)``
+        :param scaled_actions: the stored higher-level actions, shape ``(n, subgoal_dim + 1)``
+        :param segment_steps: env steps each segment lasted, shape ``(n,)``
+        :param env_reward_sum: for ``"summed"``, the actual env return of each segment; ``None`` for hindsight
+            goals, where every step before the last counts −1 (the env ends the episode on success)
+        :return: rewards and terminals (env goal achieved)
+        """
+        assert self.delta_t_max is not None
+        env_rewards = self.compute_env_reward(achieved_goal, desired_goal).reshape(-1)
+        success = np.isclose(env_rewards, 0.0)
+        if self.high_reward == "released":
+            delta_t = self.decode_delta_t(np.asarray(scaled_actions)[..., -1]).reshape(-1)
+            rewards = np.where(success, 0.0, -1.0) - self.delta_t_cost * delta_t / self.delta_t_max
+        else:
+            if env_reward_sum is None:
+                env_reward_sum = -(np.asarray(segment_steps, dtype=np.float64).reshape(-1) - 1.0) + env_rewards
+            rewards = np.asarray(env_reward_sum, dtype=np.float64) - self.subgoal_cost
+        return rewards.astype(np.float32), success
+
+    # ------------------------------------------------------------------ rollout (training)
+    def _new_rollout(self) -> _HiTSRollout:
+        assert self.env is not None and self.subgoal_spec is not None
+        return _HiTSRollout(self.env.num_envs, self.subgoal_spec.subgoal_dim, self._stats_window_size)
+
+    def _emit_timed_subgoals(self, env_indices: np.ndarray, observation: dict[str, np.ndarray]) -> None:
+        """The higher level chooses timed subgoals for the envs whose lower level needs one."""
+        rollout = self._rollout
+        high_observation = self._select(observation, env_indices)
+        scaled_actions = self._level_actions(1, high_observation, deterministic=False, explore=True)
+        subgoals, delta_ts = self.decode_timed_subgoal(scaled_actions)
+        testing = self._rng.uniform(size=len(env_indices)) < self.testing_fraction
+        for row, env_index in enumerate(env_indices):
+            state = rollout.envs[env_index]
+            state.segment = _Segment(
+                high_observation={key: value[row].copy() for key, value in high_observation.items()},
+                high_action=scaled_actions[row],
+                delta_t=float(delta_ts[row]),
+                testing=bool(testing[row]),
+            )
+            state.subgoals_used += 1
+        rollout.subgoal[env_indices] = subgoals
+        rollout.time_left[env_indices] = delta_ts
+        rollout.testing[env_indices] = testing
+        self._show_subgoals(env_indices, subgoals, delta_ts)
+
+    def _show_subgoals(self, env_indices: np.ndarray, subgoals: np.ndarray, delta_ts: np.ndarray) -> None:
+        """Pass new subgoals to envs that render them (see ``sb3_hits_envs.SubgoalRenderMixin``)."""
+        if not getattr(self, "_envs_render_subgoals", None):
+            return
+        assert self.env is not None
+        for row, env_index in enumerate(env_indices):
+            self.env.env_method("show_subgoal", subgoals[row], float(delta_ts[row]), indices=[int(env_index)])
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        result = super()._setup_learn(*args, **kwargs)
+        assert self.env is not None
+        try:
+            renders = any(mode is not None for mode in self.env.get_attr("render_mode"))
+            self._envs_render_subgoals = renders and self.env.has_attr("show_subgoal")
+        except AttributeError:
+            self._envs_render_subgoals = False
+        return result
+
+    def _rollout_step(self) -> int:
+        assert self.env is not None and self.subgoal_spec is not None and self.delta_t_max is not None
+        rollout: _HiTSRollout = self._rollout
+        spec = self.subgoal_spec
+        observation = self._last_obs
+        assert isinstance(observation, dict)
+        needs_subgoal = np.flatnonzero(rollout.time_left <= 0.0)
+        if len(needs_subgoal) > 0:
+            self._emit_timed_subgoals(needs_subgoal, observation)
+
+        low_observation = timed_goal_observation(
+            spec, observation["observation"], rollout.subgoal, rollout.time_left, self.delta_t_max
+        )
+        deterministic = rollout.testing & self.deterministic_testing
+        scaled_actions = self._level_actions(0, low_observation, deterministic=deterministic, explore=True)
+        new_obs, rewards, dones, infos = self.env.step(self._env_actions(scaled_actions))
+        next_obs = self._terminal_observations(new_obs, dones, infos)
+
+        time_left_next = rollout.time_left - 1.0
+        next_low_observation = timed_goal_observation(
+            spec, next_obs["observation"], rollout.subgoal, time_left_next, self.delta_t_max
+        )
+        time_up = time_left_next <= 0.0
+        subgoal_achieved = time_up & spec.is_achieved(next_low_observation["achieved_goal"], rollout.subgoal)
+        truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=bool)
+        terminated = dones & ~truncated
+        rollout.time_left = time_left_next
+
+        episodes_ended = 0
+        for env_index in range(self.env.num_envs):
+            state = rollout.envs[env_index]
+            segment = state.segment
+            segment.low_transitions.append(
+                (
+                    {key: value[env_index] for key, value in low_observation.items()},
+                    {key: value[env_index] for key, value in next_low_observation.items()},
+                    scaled_actions[env_index],
+                    float(subgoal_achieved[env_index]),
+                    bool(time_up[env_index]),
+                )
+            )
+            segment.steps += 1
+            segment.env_reward += float(rewards[env_index])
+            state.episode_return += float(rewards[env_index])
+            state.episode_length += 1
+            state.episode_success |= bool(infos[env_index].get("is_success", rewards[env_index] == 0))
+            if not (time_up[env_index] or dones[env_index]):
+                continue
+            single_next_obs = {key: value[env_index] for key, value in next_obs.items()}
+            self._finish_segment(
+                state, single_next_obs, bool(subgoal_achieved[env_index]), bool(time_up[env_index]),
+                bool(terminated[env_index]),
+            )
+            budget_used = self.subgoal_budget is not None and state.subgoals_used >= self.subgoal_budget
+            if dones[env_index] or budget_used:
+                if not dones[env_index]:
+                    # The budget ends the episode: a truncation the higher level bootstraps through.
+                    reset_obs = self._reset_env(env_index)
+                    for key in new_obs:
+                        new_obs[key][env_index] = reset_obs[key]
+                self._finish_episode(state, truncated=not terminated[env_index])
+                rollout.envs[env_index] = _EnvState()
+                rollout.time_left[env_index] = 0.0
+                episodes_ended += 1
+        self._last_obs = new_obs  # type: ignore[assignment]
+        return episodes_ended
+
+    def _finish_segment(
+        self,
+        state: _EnvState,
+        next_obs: dict[str, np.ndarray],
+        subgoal_achieved: bool,
+        time_up: bool,
+        terminated: bool,
+    ) -> None:
+        """Store the lower level's segment and the higher level's transition(s) for it."""
+        assert self.subgoal_spec is not None
+        segment = state.segment
+        self._store_low_segment(segment, cut_short=not time_up)
+        high_action = segment.high_action.copy()
+        if not subgoal_achieved:
+            # Hindsight action relabeling: the subgoal the lower level actually reached, at the same time.
+            achieved_subgoal = self.subgoal_spec.achieved_subgoal(next_obs["observation"])
+            high_action[:-1] = self.subgoal_spec.scale(achieved_subgoal)
+            if not time_up:
+                high_action[-1] = self.encode_delta_t(segment.steps - self._rng.uniform())
+        reward, _ = self.high_level_reward(
+            next_obs["achieved_goal"][None],
+            next_obs["desired_goal"][None],
+            high_action[None],
+            np.array([segment.steps]),
+            env_reward_sum=np.array([segment.env_reward]) if self.high_reward == "summed" else None,
+        )
+        transition = (segment.high_observation, next_obs, high_action, float(reward[0]), terminated, segment.steps)
+        state.high_transitions.append(transition)
+        stats = self._rollout.stats
+        stats.subgoal_achieved.append(float(subgoal_achieved))
+        stats.delta_t.append(segment.delta_t)
+        if segment.testing:
+            stats.testing_missed.append(float(not subgoal_achieved))
+            if not subgoal_achieved:
+                assert self.testing_penalty is not None
+                state.penalty_transitions.append(
+                    (segment.high_observation, next_obs, segment.high_action, self.testing_penalty, terminated,
+                     segment.steps)
+                )
+
+    def _store_low_segment(self, segment: _Segment, cut_short: bool) -> None:
+        transitions = segment.low_transitions
+        if not transitions:
+            return
+        observations, next_observations, actions, rewards, time_up = zip(*transitions)
+        length = len(transitions)
+        dones = np.zeros(length, dtype=bool)
+        dones[-1] = True
+        timeouts = np.zeros(length, dtype=bool)
+        timeouts[-1] = cut_short  # the env ended the segment early: bootstrap
+        buffer = self.level_0.replay_buffer
+        assert isinstance(buffer, HierarchicalReplayBuffer)
+        buffer.add_episode(
+            observations={key: np.stack([obs[key] for obs in observations]) for key in observations[0]},
+            next_observations={key: np.stack([obs[key] for obs in next_observations]) for key in observations[0]},
+            actions=np.stack(actions),
+            rewards=np.asarray(rewards, dtype=np.float32),
+            dones=dones,
+            timeouts=timeouts,
+        )
+
+    def _finish_episode(self, state: _EnvState, truncated: bool) -> None:
+        """Store the higher level's episode (then its penalty transitions, never relabeled) and log it."""
+        buffer = self.level_1.replay_buffer
+        assert isinstance(buffer, HierarchicalReplayBuffer)
+        for transitions, hindsight in ((state.high_transitions, True), (state.penalty_transitions, False)):
+            if not transitions:
+                continue
+            if hindsight:
+                self._add_high_episode(buffer, transitions, truncated, hindsight=True)
+            else:
+                for transition in transitions:
+                    self._add_high_episode(buffer, [transition], truncated, hindsight=False)
+        self._end_episode_stats(state.episode_return, state.episode_length, state.episode_success)
+
+    @staticmethod
+    def _add_high_episode(
+        buffer: HierarchicalReplayBuffer, transitions: list[tuple[Any, ...]], truncated: bool, hindsight: bool
+    ) -> None:
+        observations, next_observations, actions, rewards, terminals, steps = zip(*transitions)
+        length = len(transitions)
+        dones = np.asarray(terminals, dtype=bool)
+        timeouts = np.zeros(length, dtype=bool)
+        if hindsight:
+            dones[-1] = True  # the episode's last transition
+            timeouts[-1] = truncated
+        else:
+            timeouts = ~dones  # a penalty transition bootstraps unless its segment reached the env goal
+            dones = np.ones(length, dtype=bool)
+        buffer.add_episode(
+            observations={key: np.stack([obs[key] for obs in observations]) for key in observations[0]},
+            next_observations={key: np.stack([obs[key] for obs in next_observations]) for key in observations[0]},
+            actions=np.stack(actions),
+            rewards=np.asarray(rewards, dtype=np.float32),
+            dones=dones,
+            timeouts=timeouts,
+            hindsight=np.full(length, hindsight),
+            segment_steps=np.asarray(steps, dtype=np.float32),
+        )
+
+    def _record_hierarchy_stats(self) -> None:
+        if self._rollout is not None:
+            self._rollout.stats.record(self.logger)
+
+    # ------------------------------------------------------------------ acting (evaluation)
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Env actions of the hierarchy; ``state`` carries each env's timed subgoal between calls.
+
+        :param observation: the env's Dict observation (one env or a batch from a VecEnv)
+        :param state: ``(subgoal, time_left)`` as returned by the previous call, or ``None`` at the start
+        :param episode_start: per env, whether its episode just started (drops its timed subgoal)
+        :param deterministic: mean actions at both levels (no random actions)
+        :return: env actions and the new state
+        """
+        assert self.subgoal_spec is not None and self.delta_t_max is not None
+        if not isinstance(observation, dict):
+            raise ValueError("HiTS expects the env's Dict observation (observation, achieved_goal, desired_goal).")
+        vectorized = is_vectorized_observation(observation, self.observation_space)
+        batch = {key: np.asarray(value, dtype=np.float32) for key, value in observation.items()}
+        if not vectorized:
+            batch = {key: value[None] for key, value in batch.items()}
+        n_envs = len(batch["observation"])
+        if state is None:
+            subgoal = np.zeros((n_envs, self.subgoal_spec.subgoal_dim), dtype=np.float32)
+            time_left = np.zeros(n_envs, dtype=np.float64)
+        else:
+            subgoal, time_left = np.array(state[0], dtype=np.float32), np.array(state[1], dtype=np.float64)
+        if episode_start is not None:
+            time_left[np.asarray(episode_start, dtype=bool).reshape(-1)] = 0.0
+        needs_subgoal = np.flatnonzero(time_left <= 0.0)
+        if len(needs_subgoal) > 0:
+            high_actions = self._level_actions(
+                1, self._select(batch, needs_subgoal), deterministic=deterministic, explore=False
+            )
+            subgoal[needs_subgoal], time_left[needs_subgoal] = self.decode_timed_subgoal(high_actions)
+        low_observation = timed_goal_observation(
+            self.subgoal_spec, batch["observation"], subgoal, time_left, self.delta_t_max
+        )
+        scaled = self._level_actions(0, low_observation, deterministic=deterministic, explore=False)
+        actions = self._env_actions(scaled)
+        new_state = (subgoal, time_left - 1.0)
+        if not vectorized:
+            actions = actions[0]
+        return actions, new_state
+
+
+__all__ = ["TIME_LEFT_KEY", "HiTS"]

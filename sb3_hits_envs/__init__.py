@@ -1,0 +1,44 @@
+"""The paper's environments as goal-based Gymnasium envs, registered on import.
+
+``import sb3_hits_envs`` (or ``gym.make("sb3_hits_envs:Platforms-v1")``) registers:
+
+=====================  ===========================================  ====
+id                     entry point                                  T
+=====================  ===========================================  ====
+``Platforms-v1``       ``sb3_hits_envs.platforms:PlatformsEnv``     500
+``PlatformsTime-v1``   ``sb3_hits_envs.platforms:PlatformsTimeEnv`` 500
+``Drawbridge-v1``      ``sb3_hits_envs.drawbridge:DrawbridgeEnv``   1000
+``Tennis2D-v1``        ``sb3_hits_envs.tennis2d:Tennis2DEnv``       500
+``UR5Reacher-v1``      ``sb3_hits_envs.ur5:UR5ReacherEnv``          600
+``PendulumHAC-v1``     ``sb3_hits_envs.pendulum:PendulumHACEnv``    1000
+``AntFourRooms-v1``    ``sb3_hits_envs.ant_four_rooms:AntFourRoomsEnv``  700
+``BallInCup-v1``       ``sb3_hits_envs.ball_in_cup:BallInCupEnv``   1000
+=====================  ===========================================  ====
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from sb3_hits_envs.base import SubgoalRenderMixin
+
+__all__ = ["ENV_IDS", "SubgoalRenderMixin"]
+
+_ENVS = {
+    "Platforms-v1": ("platforms:PlatformsEnv", 500),
+    "PlatformsTime-v1": ("platforms:PlatformsTimeEnv", 500),
+    "Drawbridge-v1": ("drawbridge:DrawbridgeEnv", 1000),
+    "Tennis2D-v1": ("tennis2d:Tennis2DEnv", 500),
+    "UR5Reacher-v1": ("ur5:UR5ReacherEnv", 600),
+    "PendulumHAC-v1": ("pendulum:PendulumHACEnv", 1000),
+    "AntFourRooms-v1": ("ant_four_rooms:AntFourRoomsEnv", 700),
+    "BallInCup-v1": ("ball_in_cup:BallInCupEnv", 1000),
+}
+
+ENV_IDS = tuple(_ENVS)
+
+for _env_id, (_entry_point, _max_episode_steps) in _ENVS.items():
+    if _env_id not in registry:
+        register(
+            id=_env_id,
+            entry_point=f"sb3_hits_envs.{_entry_point}",
+            max_episode_steps=_max_episode_steps,
+        )
