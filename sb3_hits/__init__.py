@@ -1,12 +1,14 @@
 """sb3-hits: hierarchical RL with timed subgoals (HiTS) and HAC for Stable-Baselines3."""
 
 from sb3_hits.buffers import HierarchicalReplayBuffer
+from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 from sb3_hits.policies import LogSigmoidCriticMixin, negative_critic_policy
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits.wrappers import TimedGoalWrapper
 
 __all__ = [
+    "HAC",
     "HiTS",
     "HierarchicalReplayBuffer",
     "LogSigmoidCriticMixin",

@@ -272,7 +272,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         if relabel.any():
             relabeled = np.flatnonzero(relabel)
             self._relabel(
-                relabeled, batch_indices[relabeled], future_indices[relabeled], observations, next_observations, rewards,
+                relabeled,
+                batch_indices[relabeled],
+                future_indices[relabeled],
+                observations,
+                next_observations,
+                rewards,
                 dones,
             )
 
@@ -295,7 +300,9 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         episode_start = self.ep_start[batch_indices, 0]
         episode_length = self.ep_length[batch_indices, 0]
         index_in_episode = (batch_indices - episode_start) % self.buffer_size
-        wants_hindsight = (np.random.uniform(size=len(batch_indices)) < self.her_ratio) & self.hindsight[batch_indices, 0]
+        wants_hindsight = (np.random.uniform(size=len(batch_indices)) < self.her_ratio) & self.hindsight[
+            batch_indices, 0
+        ]
         if self.goal_selection_strategy == GoalSelectionStrategy.FUTURE:
             first_candidate = index_in_episode + self.future_offset
             has_candidate = first_candidate < episode_length

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import inspect
 import io
 import pathlib
 import time
@@ -169,7 +171,10 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         if train_freq is not None and train_freq < 1:
             raise ValueError(f"train_freq must be a positive number of env steps or None, got {train_freq}.")
         self.train_freq = train_freq
-        for name, fraction in (("testing_fraction", testing_fraction), ("random_action_fraction", random_action_fraction)):
+        for name, fraction in (
+            ("testing_fraction", testing_fraction),
+            ("random_action_fraction", random_action_fraction),
+        ):
             if not 0.0 <= fraction <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {fraction}.")
         self.testing_fraction = testing_fraction
@@ -194,6 +199,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             has_compute_reward = env.has_attr("compute_reward")
         except AttributeError:
             has_compute_reward = False
+        if has_compute_reward and isinstance(env, DummyVecEnv):
+            has_compute_reward = callable(getattr(env.envs[0].unwrapped, "compute_reward", None))
         if not has_compute_reward:
             raise ValueError(
                 "The environment has no `compute_reward(achieved_goal, desired_goal, info)` method. Hierarchical "
@@ -202,8 +209,14 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     def _split_level_kwargs(self, level: int) -> tuple[dict[str, Any], dict[str, Any]]:
         """Merge defaults, shared and per-level kwargs; split off what the hierarchy consumes."""
-        merged = {**DEFAULT_LEVEL_KWARGS, **self._default_level_kwargs(level), **self.learner_kwargs}
+        accepted = inspect.signature(self.level_classes[level].__init__).parameters
+        defaults = {**DEFAULT_LEVEL_KWARGS, **self._default_level_kwargs(level)}
+        # Defaults only where the level's class takes them (TD3 has no entropy coefficient).
+        merged = {key: value for key, value in defaults.items() if key in accepted}
+        merged.update(self.learner_kwargs)
         merged.update(self.level_kwargs[level])
+        # SB3 writes into policy_kwargs: never hand it a dict shared with other levels or the defaults.
+        merged = copy.deepcopy(merged)
         hierarchy = {key: merged.pop(key) for key in _HIERARCHY_LEVEL_KEYS if key in merged}
         return merged, hierarchy
 
@@ -310,9 +323,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """
         save_to_pkl(path, {f"level_{level}": learner.replay_buffer for level, learner in enumerate(self.levels)})
 
-    def load_replay_buffer(
-        self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True
-    ) -> None:
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
         """
         Load the replay buffers of every level saved by :meth:`save_replay_buffer`.
 
@@ -392,7 +403,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
                 if len(rows) == 0:
                     continue
                 rows_obs = tensor_obs if len(rows) == n_actions else {k: v[rows] for k, v in tensor_obs.items()}
-                actions[rows] = learner.policy._predict(rows_obs, deterministic=mode).cpu().numpy().reshape(len(rows), -1)
+                actions[rows] = (
+                    learner.policy._predict(rows_obs, deterministic=mode).cpu().numpy().reshape(len(rows), -1)
+                )
         if explore:
             stochastic_rows = ~deterministic_mask
             if learner.action_noise is not None and stochastic_rows.any():
@@ -480,9 +493,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             callback.update_locals(locals())
             if not callback.on_step():
                 break
-            train_now = (
-                steps_since_training >= self.train_freq if self.train_freq is not None else episodes_ended > 0
-            )
+            train_now = steps_since_training >= self.train_freq if self.train_freq is not None else episodes_ended > 0
             if train_now:
                 callback.on_rollout_end()
                 self._train_levels(steps_since_training)

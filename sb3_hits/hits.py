@@ -383,7 +383,10 @@ class HiTS(HierarchicalAlgorithm):
                 continue
             single_next_obs = {key: value[env_index] for key, value in next_obs.items()}
             self._finish_segment(
-                state, single_next_obs, bool(subgoal_achieved[env_index]), bool(time_up[env_index]),
+                state,
+                single_next_obs,
+                bool(subgoal_achieved[env_index]),
+                bool(time_up[env_index]),
                 bool(terminated[env_index]),
             )
             budget_used = self.subgoal_budget is not None and state.subgoals_used >= self.subgoal_budget
@@ -436,8 +439,14 @@ class HiTS(HierarchicalAlgorithm):
             if not subgoal_achieved:
                 assert self.testing_penalty is not None
                 state.penalty_transitions.append(
-                    (segment.high_observation, next_obs, segment.high_action, self.testing_penalty, terminated,
-                     segment.steps)
+                    (
+                        segment.high_observation,
+                        next_obs,
+                        segment.high_action,
+                        self.testing_penalty,
+                        terminated,
+                        segment.steps,
+                    )
                 )
 
     def _store_low_segment(self, segment: _Segment, cut_short: bool) -> None:

@@ -63,7 +63,9 @@ def negative_critic_policy(policy_class: type[BasePolicy]) -> type[BasePolicy]:
     return _NEGATIVE_CRITIC_CLASSES[policy_class]
 
 
-def resolve_level_policy(learner_class: type, policy: str | type[BasePolicy], negative_critic: bool) -> type[BasePolicy]:
+def resolve_level_policy(
+    learner_class: type, policy: str | type[BasePolicy], negative_critic: bool
+) -> type[BasePolicy]:
     """
     The policy class one level's learner uses.
 

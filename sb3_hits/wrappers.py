@@ -17,9 +17,7 @@ from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
 TimedSubgoalSampler = Callable[[np.random.Generator], tuple[np.ndarray, float]]
 
 
-def timed_goal_observation_space(
-    spec: SubgoalSpec, observation_space: spaces.Dict, delta_t_max: float
-) -> spaces.Dict:
+def timed_goal_observation_space(spec: SubgoalSpec, observation_space: spaces.Dict, delta_t_max: float) -> spaces.Dict:
     """
     The lower level's observation space: ``observation`` (the part the lower level sees), ``desired_goal`` (the
     subgoal), ``achieved_goal`` (f_G of the state) and ``time_left`` (``2 · Δt_remaining / Δt_max − 1``).

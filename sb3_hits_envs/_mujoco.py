@@ -46,43 +46,39 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     return np.mod(np.asarray(angle) + np.pi, 2.0 * np.pi) - np.pi
 
 
-class MujocoGoalEnv(SubgoalRenderMixin, gym.Env):
+class MujocoRenderMixin(SubgoalRenderMixin):
     """
-    Base class for a goal-based env on one MJCF model of ``assets/``.
-
-    Subclasses define the spaces, ``reset``/``step`` and which ghosts ``_add_scene_extras`` draws.
-
-    :param model_file: file name of the MJCF model in ``sb3_hits_envs/assets``
-    :param frame_skip: physics steps per env step (each action is held that long)
-    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
-    :param width: width of rendered frames in pixels
-    :param height: height of rendered frames in pixels
-    :param camera: name of the MJCF camera used for rendering
+    Offscreen rendering of a MuJoCo env with translucent ghosts for goals and subgoals and a time bar for timed
+    subgoals. The env provides ``model``, ``data``, ``render_mode``, ``metadata`` and calls
+    :meth:`_init_rendering` in its constructor; subclasses draw their ghosts in :meth:`_add_scene_extras`.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    render_mode: str | None
+    metadata: dict[str, Any]
 
-    def __init__(
-        self,
-        model_file: str,
-        frame_skip: int,
-        render_mode: str | None = None,
-        width: int = 480,
-        height: int = 480,
-        camera: str = "main",
-    ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}.")
-        self.render_mode = render_mode
-        self.model = mujoco.MjModel.from_xml_path(str(ASSETS_DIR / model_file))
-        self.data = mujoco.MjData(self.model)
-        self.frame_skip = int(frame_skip)
-        self.dt = float(self.model.opt.timestep) * self.frame_skip
+    def _init_rendering(self, width: int, height: int, camera: str | mujoco.MjvCamera) -> None:
+        """
+        Set up the (lazily created) renderer.
+
+        :param width: width of rendered frames in pixels
+        :param height: height of rendered frames in pixels
+        :param camera: name of an MJCF camera, or a free camera
+        """
+        if self.render_mode is not None and self.render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {self.render_mode!r}."
+            )
         self.width = int(width)
         self.height = int(height)
-        self._camera_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-        if self._camera_id < 0:
-            raise ValueError(f"The model {model_file} has no camera named {camera!r}.")
+        if isinstance(camera, str):
+            camera_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+            if camera_id < 0:
+                raise ValueError(f"The model has no camera named {camera!r}.")
+            self._render_camera: int | mujoco.MjvCamera = camera_id
+        else:
+            self._render_camera = camera
         self._renderer: mujoco.Renderer | None = None
         self._ghost_data: mujoco.MjData | None = None
         # Geoms of moving bodies are the ones a ghost repeats (the world body's stand/floor stays).
@@ -90,28 +86,6 @@ class MujocoGoalEnv(SubgoalRenderMixin, gym.Env):
         self._shown_subgoal_duration: float | None = None
         self._window: Any = None
         self._clock: Any = None
-
-    # ----------------------------------------------------------------------------------------------- physics
-    def _simulate(self, ctrl: np.ndarray) -> None:
-        """
-        Hold ``ctrl`` for ``frame_skip`` physics steps (MuJoCo clamps it to the actuators' ctrlrange).
-
-        :param ctrl: actuator controls
-        """
-        self.data.ctrl[:] = ctrl
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-
-    def _set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """
-        Reset the simulation to a state at rest in time 0.
-
-        :param qpos: joint positions
-        :param qvel: joint velocities
-        """
-        mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:] = qpos
-        self.data.qvel[:] = qvel
-        mujoco.mj_forward(self.model, self.data)
 
     # ----------------------------------------------------------------------------------------------- rendering
     def show_subgoal(self, subgoal: np.ndarray | None, delta_t: float | None = None) -> None:
@@ -158,7 +132,7 @@ class MujocoGoalEnv(SubgoalRenderMixin, gym.Env):
         if self._renderer is None:
             self._renderer = self._make_renderer()
             self._ghost_data = mujoco.MjData(self.model)
-        self._renderer.update_scene(self.data, camera=self._camera_id)
+        self._renderer.update_scene(self.data, camera=self._render_camera)
         self._add_scene_extras(self._renderer.scene)
         frame = self._renderer.render()
         return self._overlay(frame)
@@ -193,6 +167,24 @@ class MujocoGoalEnv(SubgoalRenderMixin, gym.Env):
                 rgba,
             )
             scene.ngeom += 1
+
+    @staticmethod
+    def _add_geom(
+        scene: mujoco.MjvScene, geom_type: int, size: np.ndarray, pos: np.ndarray, rgba: np.ndarray
+    ) -> None:
+        """
+        Add one axis-aligned user geom (e.g. the ghost of a point subgoal).
+
+        :param scene: the scene to add the geom to
+        :param geom_type: a ``mujoco.mjtGeom`` value
+        :param size: geom size in MuJoCo's model convention
+        :param pos: centre (3,)
+        :param rgba: colour and opacity
+        """
+        if scene.ngeom >= scene.maxgeom:
+            return
+        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], int(geom_type), size, pos, np.eye(3).ravel(), rgba)
+        scene.ngeom += 1
 
     def _ghost_geom_jacobian(self, geom_name: str) -> tuple[np.ndarray, np.ndarray]:
         """
@@ -240,7 +232,7 @@ class MujocoGoalEnv(SubgoalRenderMixin, gym.Env):
             return frame
         time_left = max(self._shown_subgoal_time_left, 0.0)
         duration = self._shown_subgoal_duration or 1.0
-        bar_end = int(round((self.width - 20) * min(time_left / duration, 1.0)))
+        bar_end = round((self.width - 20) * min(time_left / duration, 1.0))
         frame[10:18, 10 : self.width - 10] = (60, 60, 60)
         frame[10:18, 10 : 10 + bar_end] = (255, 140, 25)
         from PIL import Image, ImageDraw  # lazy: only needed for timed subgoals on screen
@@ -288,3 +280,59 @@ class MujocoGoalEnv(SubgoalRenderMixin, gym.Env):
 
             pygame.display.quit()
             self._window = None
+        super().close()  # type: ignore[misc]  # the env class after the mixin (gym.Env, AntMazeEnv, ...)
+
+
+class MujocoGoalEnv(MujocoRenderMixin, gym.Env):
+    """
+    Base class for a goal-based env on one MJCF model of ``assets/``.
+
+    Subclasses define the spaces, ``reset``/``step`` and which ghosts ``_add_scene_extras`` draws.
+
+    :param model_file: file name of the MJCF model in ``sb3_hits_envs/assets``
+    :param frame_skip: physics steps per env step (each action is held that long)
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
+    :param width: width of rendered frames in pixels
+    :param height: height of rendered frames in pixels
+    :param camera: name of the MJCF camera used for rendering
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        model_file: str,
+        frame_skip: int,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        camera: str = "main",
+    ) -> None:
+        self.render_mode = render_mode
+        self.model = mujoco.MjModel.from_xml_path(str(ASSETS_DIR / model_file))
+        self.data = mujoco.MjData(self.model)
+        self.frame_skip = int(frame_skip)
+        self.dt = float(self.model.opt.timestep) * self.frame_skip
+        self._init_rendering(width, height, camera)
+
+    # ----------------------------------------------------------------------------------------------- physics
+    def _simulate(self, ctrl: np.ndarray) -> None:
+        """
+        Hold ``ctrl`` for ``frame_skip`` physics steps (MuJoCo clamps it to the actuators' ctrlrange).
+
+        :param ctrl: actuator controls
+        """
+        self.data.ctrl[:] = ctrl
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+
+    def _set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """
+        Reset the simulation to a state at rest in time 0.
+
+        :param qpos: joint positions
+        :param qvel: joint velocities
+        """
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
+        mujoco.mj_forward(self.model, self.data)

@@ -131,7 +131,8 @@ class DrawbridgeEnv(SubgoalRenderMixin, Env):
         self._step_count += 1
         self._tick_shown_subgoal()
         obs = self._get_obs()
-        success = abs(float(obs["achieved_goal"][0]) - GOAL) <= GOAL_TOLERANCE
+        # Same float64 arithmetic on the float32 goals as compute_reward, so both always agree.
+        success = abs(float(obs["achieved_goal"][0]) - float(self._desired_goal[0])) <= GOAL_TOLERANCE
         if self.render_mode == "human":
             self.render()
         return obs, 0.0 if success else -1.0, success, False, {"is_success": success}
@@ -147,7 +148,7 @@ class DrawbridgeEnv(SubgoalRenderMixin, Env):
         :param info: unused (HER passes the infos)
         :return: 0.0 where ``|achieved - desired| <= 0.1``, else -1.0 (a float for a single goal)
         """
-        distance = np.abs(np.asarray(achieved_goal, dtype=np.float32) - np.asarray(desired_goal, dtype=np.float32))
+        distance = np.abs(np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64))
         reward = np.where(distance[..., 0] <= GOAL_TOLERANCE, 0.0, -1.0)
         return float(reward) if reward.ndim == 0 else reward
 
@@ -196,11 +197,12 @@ class DrawbridgeEnv(SubgoalRenderMixin, Env):
         low = (GOAL - GOAL_TOLERANCE + 1.0) / 2.0 * RIVER_LENGTH
         high = (GOAL + GOAL_TOLERANCE + 1.0) / 2.0 * RIVER_LENGTH
         draw.rectangle([px(low), water_y - 4, px(high), water_y + 4], fill=(60, 190, 80))
-        # Bridge: two banks and a leaf hinged on the left bank, raised by the bridge angle.
-        hinge_x, hinge_y = px(BRIDGE_POSITION) + 12, water_y - 45
-        draw.rectangle([hinge_x - 14, hinge_y, hinge_x - 2, water_y], fill=(120, 100, 80))
+        # Bridge: a leaf across the ship's path at mast height (a closed leaf meets the bow of a ship at
+        # pos 4.3), hinged on its left end and raised by the bridge angle; red while it blocks the ship.
+        hinge_x, hinge_y = px(BRIDGE_POSITION) + 22, water_y - 40
+        draw.ellipse([hinge_x - 5, hinge_y - 5, hinge_x + 5, hinge_y + 5], fill=(90, 90, 90))
         angle = np.deg2rad(bridge_angle(self._step_count))
-        leaf = 50
+        leaf = 60
         end = (hinge_x + leaf * np.cos(angle), hinge_y + leaf * np.sin(angle))
         passable = bridge_angle(self._step_count) <= BRIDGE_PASSABLE_ANGLE
         draw.line([(hinge_x, hinge_y), end], fill=(60, 160, 60) if passable else (200, 60, 50), width=6)

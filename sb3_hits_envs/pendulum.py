@@ -92,9 +92,7 @@ class PendulumHACEnv(MujocoGoalEnv):
         speed = float(self.data.qvel[0])
         return {
             "observation": np.array([np.cos(angle), np.sin(angle), speed], dtype=np.float32),
-            "achieved_goal": np.array(
-                [wrap_angle(angle), min(max(speed, -MAX_SPEED), MAX_SPEED)], dtype=np.float32
-            ),
+            "achieved_goal": np.array([wrap_angle(angle), min(max(speed, -MAX_SPEED), MAX_SPEED)], dtype=np.float32),
             "desired_goal": self.goal.astype(np.float32),
         }
 

@@ -15,6 +15,17 @@ The solution: roll right across the trigger, onto the elevator while it is down,
 platform1 while both are at their turning points (tops at y = -0.1), ride platform1 up and roll left to the goal.
 A ball that falls into the pit (below a raised elevator) cannot come back.
 
+Timing: the elevator (period ≈ 125.7 steps) is lowest at steps ≈ 18.8 + 125.7k and highest at ≈ 81.7 + 125.7k;
+platform1 is lowest ≈ 94 steps after the trigger fires. So the trigger must fire when the elevator is about
+half-way down (phase 3t - 0.8π ≈ π), and the ball, rolling on at full speed (0.9 m/s), reaches the pit a few steps
+after the elevator's lowest point; it climbs the remaining step of about 1 cm with momentum and force. The
+scripted controller of the tests solves the task with SPEC's exact numbers (no value had to be changed) for
+launch phases within a window of about 1 rad (≈ 20 steps) per elevator cycle.
+
+Choices SPEC leaves open: the walls are 4 m high (y in [-2, 2]); the trigger fires whenever it is inactive and
+the ball's centre is inside it (so a ball resting in it re-fires it after a cycle); the platforms' observed
+velocities are those of the coming physics step (finite differences of the exact positions).
+
 Pymunk-specific choices (Box2D's defaults of the original, made explicit where pymunk differs):
 
 * friction 0.2 and restitution 0.4 on ball contacts: pymunk multiplies the two shapes' coefficients (Box2D takes
@@ -267,8 +278,9 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
         :param info: unused (HER passes the infos)
         :return: 0.0 where ``‖achieved - desired‖ <= 0.05``, else -1.0 (a float for a single goal)
         """
-        difference = np.asarray(achieved_goal, dtype=np.float32) - np.asarray(desired_goal, dtype=np.float32)
-        squared_distance = np.sum(np.square(difference, dtype=np.float64), axis=-1)
+        # float64 arithmetic on the (float32) goals, exactly as in ``step``, so that both always agree.
+        difference = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
+        squared_distance = np.sum(np.square(difference), axis=-1)
         reward = np.where(squared_distance <= GOAL_TOLERANCE * GOAL_TOLERANCE, 0.0, -1.0)
         return float(reward) if reward.ndim == 0 else reward
 
@@ -373,7 +385,7 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
         for center, size in STATIC_BOXES:
             box(center, size, fill=(110, 110, 120))
         for body in self._platforms:
-            box((body.position.x, body.position.y), PLATFORM_SIZE, fill=(150, 100, 50))
+            box((body.position.x, body.position.y), PLATFORM_SIZE, fill=(150, 100, 50), outline=(90, 55, 20), width=2)
         trigger_colour = (60, 190, 80) if self.trigger_active else (210, 60, 50)
         box(TRIGGER_CENTER, (2 * TRIGGER_HALF_SIZE, 2 * TRIGGER_HALF_SIZE), outline=trigger_colour, width=3)
         goal = (float(self._goal[0]), float(self._goal[1]))
@@ -431,7 +443,9 @@ class PlatformsTimeEnv(PlatformsEnv):
 
     def _make_subgoal_spec(self) -> SubgoalSpec:
         return SubgoalSpec(
-            space=spaces.Box(np.append(SUBGOAL_LOW, -1.0), np.append(SUBGOAL_HIGH, 1.0), dtype=np.float32),
+            space=spaces.Box(
+                np.append(SUBGOAL_LOW, np.float32(-1.0)), np.append(SUBGOAL_HIGH, np.float32(1.0)), dtype=np.float32
+            ),
             thresholds=[0.05, 0.2, 1.5 * 2.0 / EPISODE_LENGTH],
             groups=[[0, 1], [2, 3], [4]],
             indices=[0, 1, 2, 3, 13],

@@ -29,10 +29,12 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
     quadratic air drag ``-5e-7·|v|·v`` on the ball. The arm has two rods (0.5 m × 0.05 m, density 0.1, joint
     limits ±0.7π) and a racket (0.5 m × 0.03 m, density 0.1, restitution 0.75, limit ±0.3π) joined by revolute
     joints; joint angle 0 points straight up, positive is counter-clockwise. An action is the relative torque
-    on each joint, scaled by the maximum torques (0.14, 0.07, 0.03) N·m. Every robot body has linear damping
-    0.1 and angular damping 4.4 (Box2D semantics, applied per body). The ball (radius 0.05 m, density 0.01,
-    restitution 0.9) collides with the ground and the racket only. Material constants are combined with
-    Box2D's rules (restitution = max, friction = geometric mean, 0.2 everywhere) rather than pymunk's product.
+    on each joint, scaled by the maximum torques (0.14, 0.07, 0.03) N·m (applied, as in the original, by a
+    joint motor aiming at an unreachable speed with its torque capped). Every robot body has linear damping 0.1
+    and angular damping 4.4, applied per body as Box2D does (``v ← v / (1 + dt·c)`` once per 10 ms; pymunk only
+    has a global damping). The ball (radius 0.05 m, density 0.01, restitution 0.9) collides with the ground
+    and the racket only. Material constants are combined with Box2D's rules (restitution = max, friction =
+    geometric mean, 0.2 everywhere) rather than pymunk's products.
 
     Ball gun at reset: x = 6 m, height N(1.2, 0.1) (at least 0.2 m), speed N(5.4, 0.2), elevation angle
     U(-0.1π, 0.1π), flying towards the robot (negative x), spin N(0, 5) rad/s. The arm starts at rest with joint
@@ -121,7 +123,9 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
 
     def __init__(self, render_mode: str | None = None, n_substeps: int = 4) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}.")
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}."
+            )
         if n_substeps < 1:
             raise ValueError(f"n_substeps must be at least 1, got {n_substeps}.")
         self.render_mode = render_mode
@@ -240,11 +244,11 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
     def _on_ball_racket_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         """Count hits and use Box2D's restitution rule (max of both shapes, not pymunk's product)."""
         self._racket_hits += 1
-        arbiter.elasticity = max(self.ball_restitution, self.racket_restitution)
+        arbiter.restitution = max(self.ball_restitution, self.racket_restitution)
 
     def _on_ball_racket(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         """Keep Box2D's restitution rule on every step of a contact (pymunk recomputes it each step)."""
-        arbiter.elasticity = max(self.ball_restitution, self.racket_restitution)
+        arbiter.restitution = max(self.ball_restitution, self.racket_restitution)
 
     def _joint_points(self, joint_angles: np.ndarray) -> list[tuple[float, float]]:
         """World positions of the three joints for the given joint angles."""
@@ -433,7 +437,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
     # ------------------------------------------------------------------ rendering
     _VIEW_X = (-1.0, 8.0)
     _VIEW_Y = (-0.3, 2.7)
-    _PX_PER_M = 80
+    _PX_PER_M = 100
 
     def _to_px(self, x: float, y: float) -> tuple[float, float]:
         return ((x - self._VIEW_X[0]) * self._PX_PER_M, (self._VIEW_Y[1] - y) * self._PX_PER_M)
@@ -471,7 +475,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         """
         Draw ground, target zone, arm, racket, ball and the shown subgoal (a ghost arm plus a bar for the time left).
 
-        :return: an RGB array of shape (240, 720, 3) in ``rgb_array`` mode, else ``None``
+        :return: an RGB array of shape (300, 900, 3) in ``rgb_array`` mode, else ``None``
         """
         if self.render_mode is None:
             gym.logger.warn("Calling render() without a render_mode; pass render_mode='rgb_array' or 'human'.")
@@ -513,10 +517,13 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
             angles = sub[:3] * self.joint_safety_factor * self._limits
             velocities = sub[3:] * self.max_angular_velocity
             for polygon in self._link_polygons(angles):
-                draw.polygon([to_px(*p) for p in polygon], fill=(40, 110, 255, 70), outline=(40, 110, 255, 160))
+                draw.polygon([to_px(*p) for p in polygon], fill=(40, 110, 255, 90), outline=(40, 110, 255, 200))
             total = float(np.sum(angles))
             x2, y2 = self._joint_points(angles)[2]
-            center = (x2 - 0.5 * self.racket_thickness * math.sin(total), y2 + 0.5 * self.racket_thickness * math.cos(total))
+            center = (
+                x2 - 0.5 * self.racket_thickness * math.sin(total),
+                y2 + 0.5 * self.racket_thickness * math.cos(total),
+            )
             vx, vy = self._subgoal_racket_velocity(angles, velocities)
             tip = (center[0] + 0.1 * vx, center[1] + 0.1 * vy)
             draw.line([to_px(*center), to_px(*tip)], fill=(40, 110, 255, 200), width=2)

@@ -99,7 +99,9 @@ class UR5ReacherEnv(MujocoGoalEnv):
         :param info: unused
         :return: a float for single goals, an array of shape ``(n,)`` for batches
         """
-        difference = wrap_angle(np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64))
+        difference = wrap_angle(
+            np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
+        )
         success = np.all(np.abs(difference) < ANGLE_THRESHOLD, axis=-1)
         reward = success.astype(np.float32) - 1.0
         return float(reward) if reward.ndim == 0 else reward
@@ -152,4 +154,4 @@ class UR5ReacherEnv(MujocoGoalEnv):
         wrist, jacobian = self._ghost_geom_jacobian("wrist")
         arrow_rgba = GHOST_SUBGOAL_RGBA.copy()
         arrow_rgba[3] = 0.8
-        self._add_arrow(scene, wrist, wrist + 0.3 * jacobian @ self._shown_subgoal[3:6], arrow_rgba, width=0.012)
+        self._add_arrow(scene, wrist, wrist + 0.5 * jacobian @ self._shown_subgoal[3:6], arrow_rgba, width=0.012)

@@ -13,6 +13,8 @@
     <headlight ambient="0.35 0.35 0.35" diffuse="0.55 0.55 0.55"/>
   </visual>
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.5 0.58" rgb2="0.1 0.11 0.13" width="256"
+             height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.32 0.34 0.38" rgb2="0.26 0.28 0.32" width="256"
              height="256"/>
     <material name="grid" texture="grid" texrepeat="6 6"/>

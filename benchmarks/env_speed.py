@@ -1,0 +1,72 @@
+"""
+Throughput of the environments: env steps per second under uniformly random actions.
+
+Usage::
+
+    python benchmarks/env_speed.py                     # every env in ENVS
+    python benchmarks/env_speed.py --envs Platforms-v1 --steps 20000
+
+Each env is made with ``gym.make`` (so the registered TimeLimit and checkers are included, as in training) and
+reset whenever an episode ends. Add an env by adding an entry to ``ENVS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import gymnasium as gym
+
+import sb3_hits_envs  # noqa: F401  (registers the env ids)
+
+# env id -> keyword arguments for gym.make
+ENVS: dict[str, dict[str, Any]] = {
+    "Platforms-v1": {},
+    "PlatformsTime-v1": {},
+    "Drawbridge-v1": {},
+    "UR5Reacher-v1": {},
+    "PendulumHAC-v1": {},
+    "Tennis2D-v1": {},
+}
+
+
+def measure(env_id: str, n_steps: int = 20_000, seed: int = 0, **make_kwargs: Any) -> float:
+    """
+    Step an env with random actions and return its throughput.
+
+    :param env_id: registered env id
+    :param n_steps: env steps to time
+    :param seed: seed of the env and of the actions
+    :param make_kwargs: extra arguments for ``gym.make``
+    :return: env steps per second (episode resets included)
+    """
+    env = gym.make(env_id, **make_kwargs)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    # Sample the actions beforehand: their cost is not the env's.
+    actions = [env.action_space.sample() for _ in range(n_steps)]
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return n_steps / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="*", default=list(ENVS), help="env ids (default: all in ENVS)")
+    parser.add_argument("--steps", type=int, default=20_000, help="env steps per env")
+    args = parser.parse_args()
+    print("| env | steps/s | µs/step |")
+    print("|---|---:|---:|")
+    for env_id in args.envs:
+        rate = measure(env_id, args.steps, **ENVS.get(env_id, {}))
+        print(f"| {env_id} | {rate:,.0f} | {1e6 / rate:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,521 @@
+"""HAC: hierarchical actor-critic (Levy et al., ICLR 2019) with the changes of Gürtler et al. (2021)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.type_aliases import GymEnv
+from stable_baselines3.common.utils import is_vectorized_observation
+
+from sb3_hits.buffers import HierarchicalReplayBuffer
+from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
+from sb3_hits.subgoals import SubgoalSpec
+
+
+@dataclass
+class _LevelEpisode:
+    """Transitions of one level while it pursues one goal (its HER episode)."""
+
+    transitions: list[tuple[Any, ...]] = field(default_factory=list)
+    penalties: list[tuple[Any, ...]] = field(default_factory=list)
+
+
+class _HACRollout:
+    """Per-env state of an N-level HAC rollout."""
+
+    def __init__(self, n_envs: int, n_levels: int, subgoal_dim: int, window: int) -> None:
+        # goals[:, i] is the subgoal level i (< top) pursues, emitted by level i + 1.
+        self.goals = np.zeros((n_envs, n_levels - 1, subgoal_dim), dtype=np.float32)
+        self.counts = np.zeros((n_envs, n_levels), dtype=np.int64)  # actions of level i under its current goal
+        self.testing = np.zeros((n_envs, n_levels - 1), dtype=bool)
+        self.needs_goal = np.ones((n_envs, n_levels - 1), dtype=bool)
+        # Per env and level >= 1: the observation and action at which its current action started.
+        self.start_obs: list[list[dict[str, np.ndarray] | None]] = [[None] * n_levels for _ in range(n_envs)]
+        self.actions = np.zeros((n_envs, n_levels, subgoal_dim), dtype=np.float32)
+        self.episodes = [[_LevelEpisode() for _ in range(n_levels)] for _ in range(n_envs)]
+        self.episode_return = np.zeros(n_envs)
+        self.episode_length = np.zeros(n_envs, dtype=np.int64)
+        self.episode_success = np.zeros(n_envs, dtype=bool)
+        self.stats = RolloutStats(window)
+
+
+class HAC(HierarchicalAlgorithm):
+    """
+    Hierarchical actor-critic with ``n_levels`` levels.
+
+    Level 0 acts in the env; level ``i > 0`` emits subgoals (no time) for level ``i - 1``, which gets at most
+    ``max_actions`` actions to reach each and returns early when it does (or when a higher level's goal is
+    reached). Rewards are 0 on achievement and −1 otherwise at every level, with hindsight action relabeling,
+    subgoal testing (penalty ``-max_actions``, bootstrapped), HER, log-sigmoid critics and SAC by default
+    (Gürtler et al.'s changes to Levy et al.'s HAC). ``time_in_subgoal=True`` gives HAC+time.
+
+    :param policy: ``"MultiInputPolicy"`` or a policy class used at every level
+    :param env: a goal-based env declaring ``subgoal_spec`` (or pass ``subgoal_spec``), an env id or a VecEnv
+    :param n_levels: number of levels (at least 2)
+    :param subgoal_budget: subgoals the top level may emit per episode (the episode then ends); ``None``: no budget
+    :param max_actions: H, actions a level below the top gets per subgoal; one value or one per level (lowest
+        first, ``n_levels - 1`` values). Default: ``(T / subgoal_budget) ** (1 / (n_levels - 1))``
+    :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
+    :param time_in_subgoal: HAC+time: the last entry of ``observation["observation"]`` must be the episode time
+        ``2·step/T − 1``; it joins the subgoal, achieved only within one step of the desired time
+    :param level_classes: SB3 off-policy class per level (lowest first); default SAC
+    :param level_kwargs: learner keyword arguments per level (lowest first); see :class:`HierarchicalAlgorithm`
+    :param learner_kwargs: keyword arguments shared by every level
+    :param testing_penalty: reward of a missed tested subgoal (default: ``-max_actions`` of the level below)
+    :param train_freq: train every ``train_freq`` env steps; ``None`` after every finished episode
+    :param max_episode_steps: T (default: from the env's registration)
+    :param testing_fraction: share of tested subgoals
+    :param random_action_fraction: share of uniform random actions at each level during training
+    :param stats_window_size: window of the rollout logs
+    :param tensorboard_log: TensorBoard log folder
+    :param verbose: verbosity
+    :param seed: seed
+    :param device: PyTorch device
+    :param _init_setup_model: build the levels at construction
+    """
+
+    def __init__(
+        self,
+        policy: str | type,
+        env: GymEnv | str | None,
+        n_levels: int = 2,
+        subgoal_budget: int | None = 10,
+        max_actions: int | list[int] | None = None,
+        subgoal_spec: SubgoalSpec | None = None,
+        time_in_subgoal: bool = False,
+        level_classes: list[type[OffPolicyAlgorithm]] | None = None,
+        level_kwargs: list[dict[str, Any] | None] | None = None,
+        learner_kwargs: dict[str, Any] | None = None,
+        testing_penalty: float | None = None,
+        train_freq: int | None = None,
+        max_episode_steps: int | None = None,
+        testing_fraction: float = 0.3,
+        random_action_fraction: float = 0.05,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        super().__init__(
+            policy,
+            env,
+            n_levels=n_levels,
+            subgoal_spec=subgoal_spec,
+            level_classes=level_classes,
+            level_kwargs=level_kwargs,
+            learner_kwargs=learner_kwargs,
+            train_freq=train_freq,
+            max_episode_steps=max_episode_steps,
+            testing_fraction=testing_fraction,
+            random_action_fraction=random_action_fraction,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+        )
+        if subgoal_budget is not None and subgoal_budget < 1:
+            raise ValueError(f"subgoal_budget must be at least 1 (or None for no budget), got {subgoal_budget}.")
+        self.subgoal_budget = subgoal_budget
+        self.max_actions = max_actions
+        self.time_in_subgoal = time_in_subgoal
+        self.testing_penalty = testing_penalty
+        if _init_setup_model:
+            self._resolve_horizons()
+            self._setup_model()
+
+    @property
+    def _level_names(self) -> tuple[str, ...]:  # type: ignore[override]
+        return tuple(
+            "low" if level == 0 else ("high" if level == self.n_levels - 1 else f"level_{level}")
+            for level in range(self.n_levels)
+        )
+
+    def _resolve_horizons(self) -> None:
+        """H per level below the top, the time-augmented subgoal spec, with clear errors."""
+        below_top = self.n_levels - 1
+        if self.max_actions is None:
+            if self.subgoal_budget is None or self.max_episode_steps is None:
+                raise ValueError(
+                    "Cannot derive max_actions from T / subgoal_budget: pass `max_actions=` (and "
+                    "`max_episode_steps=` if the env has no registered time limit)."
+                )
+            per_level = (self.max_episode_steps / self.subgoal_budget) ** (1.0 / below_top)
+            self.max_actions = [max(1, math.ceil(per_level - 1e-9))] * below_top
+        elif isinstance(self.max_actions, int):
+            self.max_actions = [self.max_actions] * below_top
+        self.max_actions = [int(horizon) for horizon in self.max_actions]
+        if len(self.max_actions) != below_top or min(self.max_actions) < 1:
+            raise ValueError(
+                f"max_actions needs {below_top} positive value(s), one per level below the top; got {self.max_actions}."
+            )
+        if self.time_in_subgoal:
+            if self.max_episode_steps is None:
+                raise ValueError("HAC+time needs T: pass `max_episode_steps=`.")
+            self.subgoal_spec = with_time_dimension(self._base_spec(), self.max_episode_steps)
+
+    def _base_spec(self) -> SubgoalSpec:
+        assert self.subgoal_spec is not None
+        return self.subgoal_spec
+
+    def _default_level_kwargs(self, level: int) -> dict[str, Any]:
+        return {"gamma": 0.98}
+
+    def _build_levels(self) -> None:
+        assert self.subgoal_spec is not None
+        assert isinstance(self.observation_space, spaces.Dict) and isinstance(self.action_space, spaces.Box)
+        for level in range(self.n_levels):
+            observation_space = self._level_observation_space(level)
+            if level == 0:
+                action_space = self.action_space
+            else:
+                action_space = spaces.Box(-1.0, 1.0, shape=(self.subgoal_spec.subgoal_dim,), dtype=np.float32)
+            learner = self._make_learner(level, observation_space, action_space, negative_critic=True, buffer_kwargs={})
+            setattr(self, f"level_{level}", learner)
+
+    def _level_observation_space(self, level: int) -> spaces.Dict:
+        assert isinstance(self.observation_space, spaces.Dict) and self.subgoal_spec is not None
+        if level == self.n_levels - 1:
+            return self.observation_space
+        flat = self.observation_space["observation"]
+        low_obs = self.subgoal_spec.low_observation(np.zeros(flat.shape, dtype=np.float32))
+        goal_space = spaces.Box(-np.inf, np.inf, shape=(self.subgoal_spec.subgoal_dim,), dtype=np.float32)
+        return spaces.Dict(
+            {
+                "observation": spaces.Box(-np.inf, np.inf, shape=low_obs.shape, dtype=np.float32),
+                "achieved_goal": goal_space,
+                "desired_goal": goal_space,
+            }
+        )
+
+    def _attach_buffer_functions(self) -> None:
+        for level, learner in enumerate(self.levels):
+            buffer = learner.replay_buffer
+            assert isinstance(buffer, HierarchicalReplayBuffer)
+            buffer.goal_reward_fn = self._top_reward if level == self.n_levels - 1 else self._subgoal_reward
+
+    def _subgoal_reward(
+        self, achieved: np.ndarray, goal: np.ndarray, actions: np.ndarray, steps: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        assert self.subgoal_spec is not None
+        success = self.subgoal_spec.is_achieved(achieved, goal)
+        return np.where(success, 0.0, -1.0).astype(np.float32), success
+
+    def _top_reward(
+        self, achieved: np.ndarray, goal: np.ndarray, actions: np.ndarray, steps: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        success = np.isclose(self.compute_env_reward(achieved, goal).reshape(-1), 0.0)
+        return np.where(success, 0.0, -1.0).astype(np.float32), success
+
+    # ------------------------------------------------------------------ observations
+    def level_observation(
+        self, level: int, observation: dict[str, np.ndarray], goals: np.ndarray | None
+    ) -> dict[str, np.ndarray]:
+        """
+        Batched observation of one level.
+
+        :param level: the level
+        :param observation: the env's batched observation
+        :param goals: for levels below the top, their subgoals, shape ``(n, subgoal_dim)``
+        :return: the level's Dict observation
+        """
+        if level == self.n_levels - 1:
+            return observation
+        assert self.subgoal_spec is not None and goals is not None
+        return {
+            "observation": self.subgoal_spec.low_observation(observation["observation"]),
+            "achieved_goal": self.subgoal_spec.achieved_subgoal(observation["observation"]),
+            "desired_goal": np.asarray(goals, dtype=np.float32),
+        }
+
+    def _goals_achieved(self, observation: dict[str, np.ndarray], goals: np.ndarray) -> np.ndarray:
+        """Per env and level, whether the level's goal holds in ``observation``; shape ``(n, n_levels)``."""
+        assert self.subgoal_spec is not None
+        achieved_subgoal = self.subgoal_spec.achieved_subgoal(observation["observation"])
+        below = self.subgoal_spec.is_achieved(achieved_subgoal[:, None, :], goals)
+        top = np.isclose(
+            self.compute_env_reward(observation["achieved_goal"], observation["desired_goal"]).reshape(-1), 0.0
+        )
+        return np.concatenate([below, top[:, None]], axis=1)
+
+    def _horizon(self, level: int) -> float:
+        """Actions a level may take under one goal (the top: the subgoal budget)."""
+        if level == self.n_levels - 1:
+            return math.inf if self.subgoal_budget is None else self.subgoal_budget
+        assert isinstance(self.max_actions, list)
+        return self.max_actions[level]
+
+    # ------------------------------------------------------------------ rollout (training)
+    def _new_rollout(self) -> _HACRollout:
+        assert self.env is not None and self.subgoal_spec is not None
+        return _HACRollout(self.env.num_envs, self.n_levels, self.subgoal_spec.subgoal_dim, self._stats_window_size)
+
+    def _emit_subgoals(self, observation: dict[str, np.ndarray], explore: bool, rollout: Any) -> None:
+        """Top-down, every level whose lower level needs a goal emits one."""
+        assert self.subgoal_spec is not None
+        for level in range(self.n_levels - 1, 0, -1):
+            env_indices = np.flatnonzero(rollout.needs_goal[:, level - 1])
+            if len(env_indices) == 0:
+                continue
+            level_goals = None if level == self.n_levels - 1 else rollout.goals[env_indices, level]
+            level_obs = self.level_observation(level, self._select(observation, env_indices), level_goals)
+            deterministic = self._deterministic_mask(rollout, env_indices, level)
+            scaled = self._level_actions(level, level_obs, deterministic=deterministic, explore=explore)
+            rollout.goals[env_indices, level - 1] = self.subgoal_spec.unscale(scaled)
+            rollout.needs_goal[env_indices, level - 1] = False
+            rollout.counts[env_indices, level - 1] = 0
+            if isinstance(rollout, _HACRollout):
+                tested = self._rng.uniform(size=len(env_indices)) < self.testing_fraction
+                rollout.testing[env_indices, level - 1] = tested | deterministic
+                rollout.actions[env_indices, level] = scaled
+                for row, env_index in enumerate(env_indices):
+                    rollout.start_obs[env_index][level] = {key: value[row].copy() for key, value in level_obs.items()}
+
+    @staticmethod
+    def _deterministic_mask(rollout: Any, env_indices: np.ndarray, level: int) -> np.ndarray:
+        """A level acts greedily while any subgoal above it (including its own goal) is being tested."""
+        if not isinstance(rollout, _HACRollout) or level >= rollout.testing.shape[1]:
+            return np.zeros(len(env_indices), dtype=bool)
+        return rollout.testing[env_indices, level:].any(axis=1)
+
+    def _rollout_step(self) -> int:
+        assert self.env is not None and self.subgoal_spec is not None
+        rollout: _HACRollout = self._rollout
+        observation = self._last_obs
+        assert isinstance(observation, dict)
+        self._emit_subgoals(observation, explore=True, rollout=rollout)
+        all_envs = np.arange(self.env.num_envs)
+        low_obs = self.level_observation(0, observation, rollout.goals[:, 0])
+        deterministic = self._deterministic_mask(rollout, all_envs, 0)
+        scaled = self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
+        new_obs, rewards, dones, infos = self.env.step(self._env_actions(scaled))
+        next_obs = self._terminal_observations(new_obs, dones, infos)
+        next_low_obs = self.level_observation(0, next_obs, rollout.goals[:, 0])
+        achieved = self._goals_achieved(next_obs, rollout.goals)
+        rollout.episode_return += rewards
+        rollout.episode_length += 1
+        rollout.episode_success |= achieved[:, -1]
+
+        episodes_ended = 0
+        for env_index in all_envs:
+            single_next = {key: value[env_index] for key, value in next_obs.items()}
+            transition = (
+                {key: value[env_index] for key, value in low_obs.items()},
+                {key: value[env_index] for key, value in next_low_obs.items()},
+                scaled[env_index],
+                0.0 if achieved[env_index, 0] else -1.0,
+                bool(achieved[env_index, 0]),
+            )
+            episode_over = self._complete_actions(
+                env_index, transition, single_next, achieved[env_index], bool(dones[env_index])
+            )
+            if episode_over:
+                if not dones[env_index]:
+                    reset_obs = self._reset_env(env_index)
+                    for key in new_obs:
+                        new_obs[key][env_index] = reset_obs[key]
+                self._end_episode_stats(
+                    float(rollout.episode_return[env_index]),
+                    int(rollout.episode_length[env_index]),
+                    bool(rollout.episode_success[env_index]),
+                )
+                rollout.episode_return[env_index] = 0.0
+                rollout.episode_length[env_index] = 0
+                rollout.episode_success[env_index] = False
+                rollout.needs_goal[env_index] = True
+                rollout.testing[env_index] = False
+                episodes_ended += 1
+        self._last_obs = new_obs  # type: ignore[assignment]
+        return episodes_ended
+
+    def _complete_actions(
+        self,
+        env_index: int,
+        low_transition: tuple[Any, ...],
+        next_obs: dict[str, np.ndarray],
+        achieved: np.ndarray,
+        env_done: bool,
+    ) -> bool:
+        """
+        Record level 0's transition and, bottom-up, every higher-level action that the step completed.
+
+        :return: whether the episode is over (env done, top-level goal reached or budget used up)
+        """
+        assert self.subgoal_spec is not None
+        rollout: _HACRollout = self._rollout
+        episodes = rollout.episodes[env_index]
+        episodes[0].transitions.append(low_transition)
+        rollout.counts[env_index, 0] += 1
+        level = 0
+        finished = self._level_finished(env_index, 0, achieved, env_done)
+        while finished:
+            # Level `level` is done with its goal: store its HER episode.
+            self._store_level_episode(level, episodes[level], terminal=bool(achieved[level]))
+            episodes[level] = _LevelEpisode()
+            if level == self.n_levels - 1:
+                return True
+            rollout.needs_goal[env_index, level] = True
+            parent = level + 1
+            self._record_parent_transition(env_index, parent, next_obs, achieved)
+            rollout.counts[env_index, parent] += 1
+            level = parent
+            finished = self._level_finished(env_index, level, achieved, env_done)
+        return False
+
+    def _level_finished(self, env_index: int, level: int, achieved: np.ndarray, env_done: bool) -> bool:
+        rollout: _HACRollout = self._rollout
+        return bool(env_done or achieved[level:].any() or rollout.counts[env_index, level] >= self._horizon(level))
+
+    def _record_parent_transition(
+        self, env_index: int, parent: int, next_obs: dict[str, np.ndarray], achieved: np.ndarray
+    ) -> None:
+        """The action of level ``parent`` (a subgoal for ``parent - 1``) ended: hindsight action relabeling."""
+        assert self.subgoal_spec is not None
+        rollout: _HACRollout = self._rollout
+        child = parent - 1
+        start_obs = rollout.start_obs[env_index][parent]
+        assert start_obs is not None
+        goal_of_parent = None if parent == self.n_levels - 1 else rollout.goals[[env_index], parent]
+        next_parent_obs = self.level_observation(parent, {k: v[None] for k, v in next_obs.items()}, goal_of_parent)
+        next_parent_obs = {key: value[0] for key, value in next_parent_obs.items()}
+        subgoal_reached = bool(achieved[child])
+        original_action = rollout.actions[env_index, parent].copy()
+        action = original_action
+        if not subgoal_reached:
+            action = self.subgoal_spec.scale(self.subgoal_spec.achieved_subgoal(next_obs["observation"]))
+        reward = 0.0 if achieved[parent] else -1.0
+        episode = rollout.episodes[env_index][parent]
+        episode.transitions.append((start_obs, next_parent_obs, action, reward, bool(achieved[parent])))
+        stats = rollout.stats
+        stats.subgoal_achieved.append(float(subgoal_reached))
+        if rollout.testing[env_index, child]:
+            stats.testing_missed.append(float(not subgoal_reached))
+            if not subgoal_reached:
+                penalty = self.testing_penalty if self.testing_penalty is not None else -float(self._horizon(child))
+                episode.penalties.append((start_obs, next_parent_obs, original_action, penalty, bool(achieved[parent])))
+        rollout.testing[env_index, child] = False
+
+    def _store_level_episode(self, level: int, episode: _LevelEpisode, terminal: bool) -> None:
+        buffer = self.levels[level].replay_buffer
+        assert isinstance(buffer, HierarchicalReplayBuffer)
+        groups = [(episode.transitions, True)] + [([penalty], False) for penalty in episode.penalties]
+        for transitions, hindsight in groups:
+            if not transitions:
+                continue
+            observations, next_observations, actions, rewards, terminals = zip(*transitions)
+            length = len(transitions)
+            dones = np.asarray(terminals, dtype=bool)
+            timeouts = np.zeros(length, dtype=bool)
+            if not dones[-1]:
+                dones[-1] = True  # the end of the level's episode without reaching its goal: bootstrap
+                timeouts[-1] = True
+            buffer.add_episode(
+                observations={key: np.stack([obs[key] for obs in observations]) for key in observations[0]},
+                next_observations={key: np.stack([obs[key] for obs in next_observations]) for key in observations[0]},
+                actions=np.stack(actions),
+                rewards=np.asarray(rewards, dtype=np.float32),
+                dones=dones,
+                timeouts=timeouts,
+                hindsight=np.full(length, hindsight),
+            )
+
+    def _record_hierarchy_stats(self) -> None:
+        if self._rollout is not None:
+            self._rollout.stats.record(self.logger)
+
+    # ------------------------------------------------------------------ acting (evaluation)
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Env actions of the hierarchy; ``state`` carries each env's subgoals and action counts between calls.
+
+        :param observation: the env's Dict observation (one env or a batch from a VecEnv)
+        :param state: ``(goals, counts)`` as returned by the previous call, or ``None`` at the start
+        :param episode_start: per env, whether its episode just started
+        :param deterministic: mean actions at every level
+        :return: env actions and the new state
+        """
+        if not isinstance(observation, dict):
+            raise ValueError("HAC expects the env's Dict observation (observation, achieved_goal, desired_goal).")
+        assert self.subgoal_spec is not None
+        vectorized = is_vectorized_observation(observation, self.observation_space)
+        batch = {key: np.asarray(value, dtype=np.float32) for key, value in observation.items()}
+        if not vectorized:
+            batch = {key: value[None] for key, value in batch.items()}
+        n_envs = len(batch["observation"])
+        below = self.n_levels - 1
+        if state is None:
+            goals = np.zeros((n_envs, below, self.subgoal_spec.subgoal_dim), dtype=np.float32)
+            counts = np.zeros((n_envs, self.n_levels), dtype=np.int64)
+            needs_goal = np.ones((n_envs, below), dtype=bool)
+        else:
+            goals, counts, needs_goal = (np.array(part) for part in state)
+        if episode_start is not None:
+            starting = np.asarray(episode_start, dtype=bool).reshape(-1)
+            needs_goal[starting] = True
+            counts[starting] = 0
+        # A level whose goal holds now, or that used its actions, hands control back up.
+        achieved = self._goals_achieved(batch, goals)
+        for level in range(below):
+            done_here = ~needs_goal[:, level] & (
+                achieved[:, level:].any(axis=1) | (counts[:, level] >= self._horizon(level))
+            )
+            counts[done_here, level + 1] += 1
+            needs_goal[done_here, : level + 1] = True
+        view = _PredictState(goals, counts, needs_goal)
+        self._emit_subgoals(batch, explore=False, rollout=view)
+        low_obs = self.level_observation(0, batch, goals[:, 0])
+        actions = self._env_actions(self._level_actions(0, low_obs, deterministic=deterministic, explore=False))
+        counts[:, 0] += 1
+        if not vectorized:
+            actions = actions[0]
+        return actions, (goals, counts, needs_goal)
+
+
+@dataclass
+class _PredictState:
+    """The part of a rollout that :meth:`HAC.predict` carries in SB3's ``state``."""
+
+    goals: np.ndarray
+    counts: np.ndarray
+    needs_goal: np.ndarray
+
+
+def with_time_dimension(spec: SubgoalSpec, max_episode_steps: int) -> SubgoalSpec:
+    """
+    HAC+time's subgoal: the spec's subgoal plus the episode time, the last entry of ``observation["observation"]``
+    (``2·step/T − 1``), achieved within one step of the desired time.
+
+    :param spec: the spatial subgoal spec (built from ``indices``)
+    :param max_episode_steps: T
+    :return: the extended spec
+    """
+    if spec.indices is None:
+        raise ValueError("HAC+time extends index-based subgoal specs; give the spec `indices`.")
+    space = spaces.Box(
+        np.append(spec.space.low, -1.0).astype(np.float32), np.append(spec.space.high, 1.0).astype(np.float32)
+    )
+    one_step = 2.0 / max_episode_steps
+    return SubgoalSpec(
+        space,
+        thresholds=[*spec.thresholds.tolist(), 1.5 * one_step],
+        groups=[*spec.groups, [spec.subgoal_dim]],
+        indices=[*spec.indices.tolist(), -1],
+        low_observation_indices=None if spec.low_observation_indices is None else spec.low_observation_indices.tolist(),
+    )
+
+
+__all__ = ["HAC", "with_time_dimension"]

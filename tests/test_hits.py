@@ -1,0 +1,312 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from dynamic_goal_env import GateEnv, make_gate_env
+from gymnasium import spaces
+from helpers import force_actions, make_static_hits, start_rollout, step
+from stable_baselines3 import TD3
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_hits import HiTS, SubgoalSpec
+from sb3_hits.buffers import TIME_LEFT_KEY
+
+# Δt_max = 10: a scaled Δt of -0.5 is Δt = 2.5, so the lower level acts for ⌈2.5⌉ = 3 steps.
+DELTA_T_2_5 = -0.5
+FULL_SPEED = [1.0]  # x += 0.1 per step, from -0.4
+
+
+def low_buffer_columns(model, length):
+    buffer = model.low.replay_buffer
+    return {
+        "time": buffer.observations[TIME_LEFT_KEY][:length, 0, 0],
+        "next_time": buffer.next_observations[TIME_LEFT_KEY][:length, 0, 0],
+        "rewards": buffer.rewards[:length, 0],
+        "dones": buffer.dones[:length, 0],
+        "timeouts": buffer.timeouts[:length, 0],
+        "ep_length": buffer.ep_length[:length, 0],
+    }
+
+
+def test_countdown_and_exact_number_of_low_steps():
+    model = make_static_hits()
+    force_actions(model, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    start_rollout(model)
+    step(model, 2)
+    assert model.low.replay_buffer.pos == 0  # the segment is still running
+    np.testing.assert_allclose(model._rollout.time_left, [0.5])
+    step(model, 1)
+    columns = low_buffer_columns(model, 3)
+    assert model.low.replay_buffer.pos == 3
+    np.testing.assert_array_equal(columns["ep_length"], [3, 3, 3])
+    # 2·(2.5 - k)/10 - 1 before step k and 2·(1.5 - k)/10 - 1 after it.
+    np.testing.assert_allclose(columns["time"], [-0.5, -0.7, -0.9], atol=1e-6)
+    np.testing.assert_allclose(columns["next_time"], [-0.7, -0.9, -1.1], atol=1e-6)
+
+
+@pytest.mark.parametrize("scaled_delta_t, steps", [(-1.0, 1), (-0.8, 1), (-0.79, 2), (-0.2, 4), (1.0, 10)])
+def test_lower_level_keeps_control_for_ceil_delta_t_steps(scaled_delta_t, steps):
+    # Δt = (a + 1) / 2 · 10: 0 → 1 step (at least one), 1.0 → 1, 1.05 → 2, 4.0 → 4, 10 → 10.
+    model = make_static_hits()
+    force_actions(model, {1: [0.0, scaled_delta_t], 0: [0.0]})
+    start_rollout(model)
+    step(model, steps - 1)
+    assert model.low.replay_buffer.pos == 0
+    step(model, 1)
+    assert model.low.replay_buffer.pos == steps
+
+
+def test_low_reward_only_at_time_up():
+    model = make_static_hits()
+    force_actions(model, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    start_rollout(model)
+    step(model, 3)  # x: -0.3, -0.2, -0.1 = the subgoal when the time is up
+    columns = low_buffer_columns(model, 3)
+    np.testing.assert_array_equal(columns["rewards"], [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(columns["dones"], [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(columns["timeouts"], [0.0, 0.0, 0.0])
+
+
+def test_no_low_reward_for_reaching_the_subgoal_early():
+    model = make_static_hits()
+    force_actions(model, {1: [-0.2, DELTA_T_2_5], 0: FULL_SPEED})
+    start_rollout(model)
+    step(model, 3)  # x = -0.2 after step 2 (early), -0.1 at time-up: missed
+    np.testing.assert_array_equal(low_buffer_columns(model, 3)["rewards"], [0.0, 0.0, 0.0])
+
+
+def high_buffer(model):
+    return model.high.replay_buffer
+
+
+def test_hindsight_action_relabeling_only_when_missed():
+    model = make_static_hits(delta_t_cost=1.0)
+    force_actions(model, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    start_rollout(model)
+    step(model, 6)  # two segments: budget 2 ends the episode
+    buffer = high_buffer(model)
+    assert buffer.pos == 2
+    actions = buffer.actions[:2, 0]
+    # Segment 1 reaches x = -0.1 = the subgoal: original action kept.
+    np.testing.assert_allclose(actions[0], [-0.1, DELTA_T_2_5], atol=1e-6)
+    # Segment 2 ends at x = 0.2 (missed): the achieved subgoal replaces the subgoal, Δt stays.
+    np.testing.assert_allclose(actions[1], [0.2, DELTA_T_2_5], atol=1e-6)
+    # Released reward: -1 (env goal not reached) - w·Δt/Δt_max = -1 - 2.5/10.
+    np.testing.assert_allclose(buffer.rewards[:2, 0], [-1.25, -1.25])
+    # The budget truncates the episode: the last transition bootstraps.
+    np.testing.assert_array_equal(buffer.dones[:2, 0], [0.0, 1.0])
+    np.testing.assert_array_equal(buffer.timeouts[:2, 0], [0.0, 1.0])
+
+
+def test_penalty_only_for_missed_testing_subgoals_and_never_relabeled():
+    model = make_static_hits(testing_fraction=1.0)
+    force_actions(model, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    start_rollout(model)
+    step(model, 6)
+    buffer = high_buffer(model)
+    assert buffer.pos == 3  # 2 transitions + 1 penalty (segment 2 missed; segment 1 achieved)
+    np.testing.assert_array_equal(buffer.hindsight[:3, 0], [True, True, False])
+    np.testing.assert_allclose(buffer.actions[2, 0], [-0.1, DELTA_T_2_5], atol=1e-6)  # the original action
+    assert buffer.rewards[2, 0] == -2.0  # -subgoal_budget
+    assert buffer.dones[2, 0] * (1 - buffer.timeouts[2, 0]) == 0.0  # bootstrapped
+    buffer.her_ratio = 1.0
+    np.random.seed(0)
+    samples = buffer.sample(300)
+    penalty_rows = samples.rewards.numpy()[:, 0] == -2.0
+    assert penalty_rows.any()
+    np.testing.assert_allclose(
+        samples.observations["desired_goal"].numpy()[penalty_rows],
+        np.repeat(buffer.observations["desired_goal"][2, 0][None], penalty_rows.sum(), axis=0),
+    )
+
+
+def test_lower_level_is_deterministic_while_testing():
+    calls = []
+    model = make_static_hits(testing_fraction=1.0)
+    force_actions(model, {1: [-0.1, DELTA_T_2_5]}, calls)
+    start_rollout(model)
+    step(model, 2)
+    low_calls = [deterministic for level, deterministic in calls if level == 0]
+    assert all(bool(np.all(flags)) for flags in low_calls)
+    released = make_static_hits(testing_fraction=1.0, deterministic_testing=False)
+    calls.clear()
+    force_actions(released, {1: [-0.1, DELTA_T_2_5]}, calls)
+    start_rollout(released)
+    step(released, 2)
+    assert not any(bool(np.any(flags)) for level, flags in calls if level == 0)
+
+
+def test_high_level_rewards_of_both_forms():
+    model = make_static_hits(delta_t_max=20.0, delta_t_cost=2.0)
+    achieved = np.array([[0.5], [0.0]], dtype=np.float32)
+    goal = np.array([[0.5], [0.5]], dtype=np.float32)
+    actions = np.array([[0.0, 0.0], [0.0, 0.0]], dtype=np.float32)  # Δt = 10 of Δt_max = 20
+    rewards, terminals = model.high_level_reward(achieved, goal, actions, np.array([4, 4]))
+    np.testing.assert_allclose(rewards, [0.0 - 2.0 * 0.5, -1.0 - 2.0 * 0.5])
+    np.testing.assert_array_equal(terminals, [True, False])
+    summed = make_static_hits(high_reward="summed", subgoal_cost=1.0)
+    rewards, _ = summed.high_level_reward(achieved, goal, actions, np.array([4, 4]), env_reward_sum=np.array([-3, -4]))
+    np.testing.assert_allclose(rewards, [-4.0, -5.0])
+    # Hindsight goals: every step before the last counts -1, the last step the env reward (0 on success).
+    rewards, _ = summed.high_level_reward(achieved, goal, actions, np.array([4, 4]))
+    np.testing.assert_allclose(rewards, [-3.0 - 1.0, -4.0 - 1.0])
+
+
+def train_briefly(seed, steps=600):
+    model = HiTS(
+        "MultiInputPolicy",
+        make_gate_env(),
+        subgoal_budget=2,
+        seed=seed,
+        learner_kwargs=dict(buffer_size=5000, batch_size=32, policy_kwargs=dict(net_arch=[16]), gradient_steps=0.25),
+    )
+    return model.learn(steps)
+
+
+def test_save_load_gives_identical_deterministic_actions(tmp_path):
+    model = train_briefly(seed=1, steps=400)
+    model.save(tmp_path / "hits")
+    loaded = HiTS.load(tmp_path / "hits", env=make_gate_env())
+    env = DummyVecEnv([make_gate_env for _ in range(3)])
+    env.seed(5)
+    observation = env.reset()
+    state, loaded_state = None, None
+    for _ in range(30):
+        action, state = model.predict(observation, state=state, deterministic=True)
+        loaded_action, loaded_state = loaded.predict(observation, state=loaded_state, deterministic=True)
+        np.testing.assert_array_equal(action, loaded_action)
+        observation, *_ = env.step(action)
+    for original, restored in zip(model.levels, loaded.levels):
+        assert original._n_updates == restored._n_updates > 0
+        assert float(original.log_ent_coef.detach()) == float(restored.log_ent_coef.detach())
+
+
+def test_same_seed_gives_identical_runs():
+    first, second = train_briefly(seed=3, steps=2000), train_briefly(seed=3, steps=2000)
+    for level in (0, 1):
+        a, b = first.levels[level].replay_buffer, second.levels[level].replay_buffer
+        assert a.pos == b.pos > 0
+        np.testing.assert_array_equal(a.actions[: a.pos], b.actions[: b.pos])
+        np.testing.assert_array_equal(a.observations["observation"][: a.pos], b.observations["observation"][: b.pos])
+    other = train_briefly(seed=4, steps=300)
+    assert not np.array_equal(other.low.replay_buffer.actions[:50], first.low.replay_buffer.actions[:50])
+
+
+def test_resume_with_replay_buffers(tmp_path):
+    model = train_briefly(seed=2, steps=300)
+    model.save(tmp_path / "model")
+    model.save_replay_buffer(tmp_path / "buffers")
+    loaded = HiTS.load(tmp_path / "model", env=make_gate_env())
+    loaded.load_replay_buffer(tmp_path / "buffers")
+    assert loaded.low.replay_buffer.pos == model.low.replay_buffer.pos
+    updates_before = loaded.low._n_updates
+    loaded.learn(200, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 500
+    assert loaded.low._n_updates > updates_before
+
+
+def test_sb3_callbacks_and_evaluation_work_unchanged(tmp_path):
+    model = HiTS(
+        "MultiInputPolicy",
+        make_gate_env(),
+        subgoal_budget=2,
+        seed=0,
+        learner_kwargs=dict(buffer_size=2000, batch_size=16, policy_kwargs=dict(net_arch=[8])),
+    )
+    eval_callback = EvalCallback(make_gate_env(), n_eval_episodes=2, eval_freq=100, log_path=str(tmp_path))
+    checkpoint = CheckpointCallback(save_freq=150, save_path=str(tmp_path / "checkpoints"))
+    model.learn(300, callback=[eval_callback, checkpoint], progress_bar=False)
+    assert (tmp_path / "evaluations.npz").exists()
+    assert len(list((tmp_path / "checkpoints").glob("*.zip"))) == 2
+    mean_reward, _ = evaluate_policy(model, make_gate_env(), n_eval_episodes=2)
+    assert -40.0 <= mean_reward <= 0.0
+    # A single (non-vectorized) observation gives a single action.
+    observation, _ = make_gate_env().reset(seed=0)
+    action, state = model.predict(observation, deterministic=True)
+    assert action.shape == (1,) and state is not None
+
+
+def test_tensorboard_logs_levels_with_prefixes(tmp_path):
+    model = HiTS(
+        "MultiInputPolicy",
+        make_gate_env(),
+        subgoal_budget=2,
+        seed=0,
+        tensorboard_log=str(tmp_path),
+        learner_kwargs=dict(buffer_size=2000, batch_size=16, policy_kwargs=dict(net_arch=[8])),
+    )
+    model.learn(400, log_interval=2)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = next(tmp_path.iterdir())
+    accumulator = EventAccumulator(str(run))
+    accumulator.Reload()
+    tags = set(accumulator.Tags()["scalars"])
+    assert {
+        "high/train/critic_loss",
+        "low/train/critic_loss",
+        "rollout/success_rate",
+        "hierarchy/subgoal_achievement_rate",
+        "hierarchy/mean_delta_t",
+    } <= tags
+
+
+def test_other_learner_classes_per_level():
+    model = HiTS(
+        "MultiInputPolicy",
+        make_gate_env(),
+        subgoal_budget=2,
+        high_class=TD3,
+        seed=0,
+        learner_kwargs=dict(buffer_size=2000, batch_size=16, policy_kwargs=dict(net_arch=[8])),
+    )
+    model.learn(200)
+    assert isinstance(model.high, TD3)
+    critic_output = model.high.critic.q_networks[0][-1]
+    assert isinstance(critic_output, __import__("torch").nn.LogSigmoid)
+
+
+def test_learning_starts_shorter_than_an_episode_does_not_crash():
+    model = HiTS(
+        "MultiInputPolicy",
+        make_gate_env(),
+        subgoal_budget=2,
+        train_freq=1,
+        seed=0,
+        learner_kwargs=dict(buffer_size=2000, batch_size=16, learning_starts=5, policy_kwargs=dict(net_arch=[8])),
+    )
+    model.learn(100)
+    assert model.low._n_updates > 0
+
+
+# ---------------------------------------------------------------- bad input
+class NoComputeReward(GateEnv):
+    compute_reward = None  # type: ignore[assignment]
+
+
+def test_bad_inputs_raise_clear_errors():
+    with pytest.raises(ValueError, match="goal-based environment"):
+        HiTS(
+            "MultiInputPolicy",
+            gym.make("Pendulum-v1"),
+            subgoal_spec=SubgoalSpec(spaces.Box(-1, 1, (1,)), 0.1, indices=[0]),
+        )
+    plain = make_gate_env()
+    plain.unwrapped.subgoal_spec = None
+    with pytest.raises(ValueError, match="No subgoal specification"):
+        HiTS("MultiInputPolicy", plain)
+    with pytest.raises(ValueError, match="out of range"):
+        HiTS("MultiInputPolicy", make_gate_env(), subgoal_spec=SubgoalSpec(spaces.Box(-1, 1, (1,)), 0.1, indices=[7]))
+    with pytest.raises(ValueError, match="compute_reward"):
+        HiTS("MultiInputPolicy", gym.wrappers.TimeLimit(NoComputeReward(), 40))
+    with pytest.raises(ValueError, match="delta_t_max must be at least 1"):
+        HiTS("MultiInputPolicy", make_gate_env(), delta_t_max=0.5)
+    with pytest.raises(ValueError, match="subgoal_budget must be at least 1"):
+        HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=0)
+    with pytest.raises(ValueError, match="delta_t_max = T / subgoal_budget"):
+        HiTS("MultiInputPolicy", GateEnv())
+    with pytest.raises(TypeError, match="Invalid keyword argument for level 1"):
+        HiTS("MultiInputPolicy", make_gate_env(), high_kwargs=dict(learning_rat=1e-3))
+    with pytest.raises(gym.error.Error, match="doesn't exist"):
+        HiTS("MultiInputPolicy", "NoSuchEnv-v0")
