@@ -27,6 +27,8 @@ ENVS: dict[str, dict[str, Any]] = {
     "Drawbridge-v1": {},
     "UR5Reacher-v1": {},
     "PendulumHAC-v1": {},
+    "AntFourRooms-v1": {},
+    "BallInCup-v1": {},
     "Tennis2D-v1": {},
 }
 

@@ -81,12 +81,32 @@ def tennis2d_frame(env: Any) -> np.ndarray:
     return env.render()
 
 
+def ant_four_rooms_frame(env: Any) -> np.ndarray:
+    """The ant walks from its room towards the doorway; the goal (green) lies two rooms away."""
+    env.reset(seed=0, options={"goal": [4.5, -4.0, 0.5], "start": [-4.0, 4.0]})
+    for _ in range(5):
+        env.step(np.zeros(8, dtype=np.float32))
+    env.show_subgoal(np.array([-1.0, 5.0, 0.5, 1.5, 0.3], dtype=np.float32), 20.0)
+    return env.render()
+
+
+def ball_in_cup_frame(env: Any) -> np.ndarray:
+    """The ball hangs beside the cup; the subgoal (blue ghost cup) asks the cup to move left."""
+    env.reset(seed=1)
+    for _ in range(30):
+        env.step(np.zeros(2, dtype=np.float32))
+    env.show_subgoal(np.array([-0.12, 0.0, -1.0, 1.0], dtype=np.float32), 8.0)
+    return env.render()
+
+
 FRAMES: dict[str, Callable[[Any], np.ndarray]] = {
     "Platforms-v1": platforms_frame,
     "PlatformsTime-v1": platforms_frame,
     "Drawbridge-v1": drawbridge_frame,
     "UR5Reacher-v1": ur5_frame,
     "PendulumHAC-v1": pendulum_frame,
+    "AntFourRooms-v1": ant_four_rooms_frame,
+    "BallInCup-v1": ball_in_cup_frame,
     "Tennis2D-v1": tennis2d_frame,
 }
 

@@ -435,7 +435,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     def _train_levels(self, env_steps: int) -> None:
         """Give every level ``gradient_steps · env_steps`` more gradient steps (fractions carried over)."""
-        for level, learner in enumerate(self.levels):
+        for learner in self.levels:
             learner._gradient_step_credit += learner._hierarchy_gradient_steps * env_steps  # type: ignore[attr-defined]
             if self.num_timesteps < learner._hierarchy_learning_starts:  # type: ignore[attr-defined]
                 learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]

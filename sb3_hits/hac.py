@@ -258,8 +258,17 @@ class HAC(HierarchicalAlgorithm):
         assert self.env is not None and self.subgoal_spec is not None
         return _HACRollout(self.env.num_envs, self.n_levels, self.subgoal_spec.subgoal_dim, self._stats_window_size)
 
-    def _emit_subgoals(self, observation: dict[str, np.ndarray], explore: bool, rollout: Any) -> None:
-        """Top-down, every level whose lower level needs a goal emits one."""
+    def _emit_subgoals(
+        self, observation: dict[str, np.ndarray], explore: bool, rollout: Any, deterministic: bool = False
+    ) -> None:
+        """
+        Top-down, every level whose lower level needs a goal emits one.
+
+        :param observation: the env's batched observation
+        :param explore: training (random actions, subgoal testing) or evaluation
+        :param rollout: the training rollout or the state carried by ``predict``
+        :param deterministic: in evaluation, mean actions
+        """
         assert self.subgoal_spec is not None
         for level in range(self.n_levels - 1, 0, -1):
             env_indices = np.flatnonzero(rollout.needs_goal[:, level - 1])
@@ -267,14 +276,14 @@ class HAC(HierarchicalAlgorithm):
                 continue
             level_goals = None if level == self.n_levels - 1 else rollout.goals[env_indices, level]
             level_obs = self.level_observation(level, self._select(observation, env_indices), level_goals)
-            deterministic = self._deterministic_mask(rollout, env_indices, level)
-            scaled = self._level_actions(level, level_obs, deterministic=deterministic, explore=explore)
+            greedy = self._deterministic_mask(rollout, env_indices, level) if explore else deterministic
+            scaled = self._level_actions(level, level_obs, deterministic=greedy, explore=explore)
             rollout.goals[env_indices, level - 1] = self.subgoal_spec.unscale(scaled)
             rollout.needs_goal[env_indices, level - 1] = False
             rollout.counts[env_indices, level - 1] = 0
             if isinstance(rollout, _HACRollout):
                 tested = self._rng.uniform(size=len(env_indices)) < self.testing_fraction
-                rollout.testing[env_indices, level - 1] = tested | deterministic
+                rollout.testing[env_indices, level - 1] = tested | greedy
                 rollout.actions[env_indices, level] = scaled
                 for row, env_index in enumerate(env_indices):
                     rollout.start_obs[env_index][level] = {key: value[row].copy() for key, value in level_obs.items()}
@@ -476,7 +485,7 @@ class HAC(HierarchicalAlgorithm):
             counts[done_here, level + 1] += 1
             needs_goal[done_here, : level + 1] = True
         view = _PredictState(goals, counts, needs_goal)
-        self._emit_subgoals(batch, explore=False, rollout=view)
+        self._emit_subgoals(batch, explore=False, rollout=view, deterministic=deterministic)
         low_obs = self.level_observation(0, batch, goals[:, 0])
         actions = self._env_actions(self._level_actions(0, low_obs, deterministic=deterministic, explore=False))
         counts[:, 0] += 1

@@ -453,7 +453,7 @@ class HiTS(HierarchicalAlgorithm):
         transitions = segment.low_transitions
         if not transitions:
             return
-        observations, next_observations, actions, rewards, time_up = zip(*transitions)
+        observations, next_observations, actions, rewards, _ = zip(*transitions)
         length = len(transitions)
         dones = np.zeros(length, dtype=bool)
         dones[-1] = True

@@ -59,7 +59,8 @@ class SubgoalSpec:
         covered = sorted(dim for group in self.groups for dim in group)
         if covered != list(range(self.subgoal_dim)):
             raise ValueError(
-                f"`groups` must cover each of the {self.subgoal_dim} subgoal dimensions exactly once, got {self.groups}."
+                f"`groups` must cover each of the {self.subgoal_dim} subgoal dimensions exactly once, "
+                f"got {self.groups}."
             )
         thresholds_array = np.asarray(thresholds, dtype=np.float64)
         if thresholds_array.ndim == 0:
@@ -88,7 +89,8 @@ class SubgoalSpec:
 
     def __repr__(self) -> str:
         source = f"indices={self.indices.tolist()}" if self.indices is not None else "achieved_subgoal_fn=..."
-        return f"SubgoalSpec(dim={self.subgoal_dim}, groups={self.groups}, thresholds={self.thresholds.tolist()}, {source})"
+        thresholds = self.thresholds.tolist()
+        return f"SubgoalSpec(dim={self.subgoal_dim}, groups={self.groups}, thresholds={thresholds}, {source})"
 
     @classmethod
     def from_env(cls, env: Any) -> SubgoalSpec:

@@ -64,7 +64,7 @@ def timed_goal_observation(
     return {
         "observation": spec.low_observation(observation),
         "achieved_goal": spec.achieved_subgoal(observation),
-        "desired_goal": np.asarray(subgoal, dtype=np.float32),
+        "desired_goal": np.array(subgoal, dtype=np.float32),
         TIME_LEFT_KEY: time_feature[..., None],
     }
 

@@ -13,7 +13,11 @@ id                     entry point                                  T
 ``PendulumHAC-v1``     ``sb3_hits_envs.pendulum:PendulumHACEnv``    1000
 ``AntFourRooms-v1``    ``sb3_hits_envs.ant_four_rooms:AntFourRoomsEnv``  700
 ``BallInCup-v1``       ``sb3_hits_envs.ball_in_cup:BallInCupEnv``   1000
+``MomentumGate-v1``    ``sb3_hits_envs.momentum_gate:MomentumGateEnv``  100
 =====================  ===========================================  ====
+
+``MomentumGate-v1`` is not from the paper: a one-dimensional timing task (wait, then accelerate through a gate
+while it is open) on which HiTS learns in minutes, used by the quick start and the learning tests.
 """
 
 from gymnasium.envs.registration import register, registry
@@ -31,6 +35,7 @@ _ENVS = {
     "PendulumHAC-v1": ("pendulum:PendulumHACEnv", 1000),
     "AntFourRooms-v1": ("ant_four_rooms:AntFourRoomsEnv", 700),
     "BallInCup-v1": ("ball_in_cup:BallInCupEnv", 1000),
+    "MomentumGate-v1": ("momentum_gate:MomentumGateEnv", 100),
 }
 
 ENV_IDS = tuple(_ENVS)

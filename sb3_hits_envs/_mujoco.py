@@ -169,9 +169,7 @@ class MujocoRenderMixin(SubgoalRenderMixin):
             scene.ngeom += 1
 
     @staticmethod
-    def _add_geom(
-        scene: mujoco.MjvScene, geom_type: int, size: np.ndarray, pos: np.ndarray, rgba: np.ndarray
-    ) -> None:
+    def _add_geom(scene: mujoco.MjvScene, geom_type: int, size: np.ndarray, pos: np.ndarray, rgba: np.ndarray) -> None:
         """
         Add one axis-aligned user geom (e.g. the ghost of a point subgoal).
 

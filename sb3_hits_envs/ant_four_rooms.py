@@ -221,9 +221,9 @@ class AntFourRoomsEnv(_mujoco.MujocoRenderMixin, AntMazeEnv):
 
     Differences to SPEC's (HAC's) ant, all inherited from Gymnasium's ``Ant-v5`` model: joint damping 1 and
     armature 1, geom density 5, hip ranges ±30° and ankle ranges 30°–70°, contact margin 0.01, the torso starting
-    at z = 0.75 (it settles at ≈ 0.55 in the first steps). SPEC's motor gear 15, RK4 with timestep 0.02 and 15
-    steps per action are applied to that model. Unlike AntMaze, the observation holds x, y of the torso, the
-    goal is 3-D, and neither contact forces nor AntMaze's rewards are computed.
+    at z = 0.75 (with zero controls it settles at ≈ 0.6 within a few steps). SPEC's motor gear 15, RK4 with
+    timestep 0.02 and 15 steps per action are applied to that model. Unlike AntMaze, the observation holds x, y
+    of the torso, the goal is 3-D, and neither contact forces nor AntMaze's rewards are computed.
 
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     :param width: width of rendered frames
@@ -381,6 +381,8 @@ class AntFourRoomsEnv(_mujoco.MujocoRenderMixin, AntMazeEnv):
         observation = self._get_obs()
         reward = self.compute_reward(observation["achieved_goal"], observation["desired_goal"])
         success = reward == 0.0
+        if self.render_mode == "human":
+            self.render()
         return observation, reward, success, False, {"is_success": success}
 
     # ----------------------------------------------------------------------------------------------- rendering

@@ -25,6 +25,8 @@ SUBGOAL_LOW = np.array([-0.25, -0.28, -3.0, -3.0], dtype=np.float32)
 SUBGOAL_HIGH = np.array([0.25, 0.189, 3.0, 3.0], dtype=np.float32)
 DEFAULT_SUBGOAL_THRESHOLDS = (0.025, 0.025, 0.25, 0.25)
 """Not given by SPEC: one ball radius for the cup's position, 0.25 m/s for its velocity."""
+GHOST_RGBA = np.array([0.3, 0.8, 1.0, 0.4], dtype=np.float32)
+"""The subgoal's ghost cup is light blue: dm_control's cup is already orange."""
 
 
 class BallInCupEnv(_mujoco.MujocoRenderMixin, gym.Env):
@@ -68,7 +70,7 @@ class BallInCupEnv(_mujoco.MujocoRenderMixin, gym.Env):
         self._dm_env = suite.load("ball_in_cup", "catch", task_kwargs={"random": 0, "time_limit": float("inf")})
         self._physics = self._dm_env.physics
         self._task = self._dm_env.task
-        self._n_sub_steps = int(self._dm_env._n_sub_steps)
+        self._n_sub_steps = round(self._dm_env.control_timestep() / self._physics.timestep())
         self.model = self._physics.model.ptr
         self.data = self._physics.data.ptr
         self.dt = float(self.model.opt.timestep) * self._n_sub_steps
@@ -162,6 +164,8 @@ class BallInCupEnv(_mujoco.MujocoRenderMixin, gym.Env):
         self._tick_shown_subgoal()
         observation = self._get_obs()
         reward = self.compute_reward(observation["achieved_goal"], observation["desired_goal"])
+        if self.render_mode == "human":
+            self.render()
         return observation, reward, False, False, {"is_success": reward == 1.0}
 
     # ----------------------------------------------------------------------------------------------- rendering
@@ -171,10 +175,10 @@ class BallInCupEnv(_mujoco.MujocoRenderMixin, gym.Env):
             return
         qpos = self.data.qpos.copy()
         qpos[:2] = self._shown_subgoal[:2]
-        self._add_ghost(scene, qpos, _mujoco.GHOST_SUBGOAL_RGBA)
+        self._add_ghost(scene, qpos, GHOST_RGBA)
         assert self._ghost_data is not None
         cup_bottom = self._ghost_data.site_xpos[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "cup")]
         velocity = np.array([self._shown_subgoal[2], 0.0, self._shown_subgoal[3]])
-        arrow_rgba = _mujoco.GHOST_SUBGOAL_RGBA.copy()
+        arrow_rgba = GHOST_RGBA.copy()
         arrow_rgba[3] = 0.9
         self._add_arrow(scene, cup_bottom, cup_bottom + 0.1 * velocity, arrow_rgba, width=0.006)

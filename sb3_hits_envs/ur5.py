@@ -139,6 +139,8 @@ class UR5ReacherEnv(MujocoGoalEnv):
         observation = self._get_obs()
         reward = self.compute_reward(observation["achieved_goal"], observation["desired_goal"])
         success = reward == 0.0
+        if self.render_mode == "human":
+            self.render()
         return observation, reward, success, False, {"is_success": success}
 
     # ----------------------------------------------------------------------------------------------- rendering

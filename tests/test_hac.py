@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+from helpers import force_actions, start_rollout, step
+from stable_baselines3.common.evaluation import evaluate_policy
+from torch import nn
+
+from dynamic_goal_env import make_gate_env
+from sb3_hits import HAC
+from sb3_hits.hac import with_time_dimension
+
+
+def make_static_hac(**kwargs):
+    defaults = dict(
+        subgoal_budget=2,
+        max_actions=3,
+        testing_fraction=0.0,
+        random_action_fraction=0.0,
+        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9),
+        seed=0,
+    )
+    defaults.update(kwargs)
+    return HAC("MultiInputPolicy", make_gate_env(gate=False), **defaults)
+
+
+def test_lower_level_returns_early_on_achievement():
+    model = make_static_hac()
+    force_actions(model, {1: [-0.2], 0: [1.0]})  # x: -0.4 → -0.3 → -0.2 = the subgoal after 2 of 3 steps
+    start_rollout(model)
+    step(model, 2)
+    low = model.level_0.replay_buffer
+    assert low.pos == 2
+    np.testing.assert_array_equal(low.rewards[:2, 0], [-1.0, 0.0])
+    np.testing.assert_array_equal(low.dones[:2, 0], [0.0, 1.0])
+    np.testing.assert_array_equal(low.timeouts[:2, 0], [0.0, 0.0])
+    assert model._rollout.needs_goal[0, 0]  # the top level emits its next subgoal at the next step
+    assert model._rollout.counts[0, 1] == 1
+
+
+def test_missed_subgoal_is_relabeled_and_penalized_when_tested():
+    model = make_static_hac(testing_fraction=1.0)
+    force_actions(model, {1: [-0.6], 0: [1.0]})  # moves away from the subgoal: missed after H = 3 steps
+    start_rollout(model)
+    step(model, 6)  # two subgoals: budget 2 ends the episode
+    low, high = model.level_0.replay_buffer, model.level_1.replay_buffer
+    np.testing.assert_array_equal(low.ep_length[:6, 0], [3] * 6)
+    np.testing.assert_array_equal(low.timeouts[[2, 5], 0], [1.0, 1.0])  # out of actions: bootstrap
+    # Two top-level transitions (relabeled to the reached x = -0.1 and 0.2) and two penalties.
+    assert high.pos == 4
+    np.testing.assert_allclose(high.actions[:2, 0, 0], [-0.1, 0.2], atol=1e-6)
+    np.testing.assert_array_equal(high.hindsight[:4, 0], [True, True, False, False])
+    np.testing.assert_allclose(high.actions[2:4, 0, 0], [-0.6, -0.6], atol=1e-6)
+    np.testing.assert_array_equal(high.rewards[:4, 0], [-1.0, -1.0, -3.0, -3.0])  # penalty -H
+
+
+def test_all_levels_have_log_sigmoid_critics():
+    model = make_static_hac(n_levels=3, max_actions=[3, 3])
+    for learner in model.levels:
+        assert isinstance(learner.critic.q_networks[0][-1], nn.LogSigmoid)
+        assert isinstance(learner.critic_target.q_networks[0][-1], nn.LogSigmoid)
+
+
+@pytest.mark.parametrize("n_levels", [2, 3])
+def test_hac_learns_and_predicts_with_n_levels(n_levels, tmp_path):
+    model = HAC(
+        "MultiInputPolicy", make_gate_env(gate=False), n_levels=n_levels, subgoal_budget=4, seed=0,
+        learner_kwargs=dict(buffer_size=2000, batch_size=16, policy_kwargs=dict(net_arch=[8])),
+    )
+    assert model.max_actions == ([10] if n_levels == 2 else [4, 4])  # (40 / 4) ** (1 / (n_levels - 1))
+    model.learn(300)
+    assert all(learner._n_updates > 0 for learner in model.levels)
+    mean_reward, _ = evaluate_policy(model, make_gate_env(gate=False), n_eval_episodes=2)
+    assert -40.0 <= mean_reward <= 0.0
+    model.save(tmp_path / "hac")
+    loaded = HAC.load(tmp_path / "hac", env=make_gate_env(gate=False))
+    observation, _ = make_gate_env(gate=False).reset(seed=1)
+    np.testing.assert_array_equal(model.predict(observation, deterministic=True)[0],
+                                  loaded.predict(observation, deterministic=True)[0])
+
+
+def test_hac_time_subgoal_spec():
+    env = make_gate_env(gate=False)
+    spec = with_time_dimension(env.unwrapped.subgoal_spec, max_episode_steps=40)
+    assert spec.groups == [[0], [1]]
+    np.testing.assert_allclose(spec.thresholds, [0.05, 1.5 * 2 / 40])
+    observation = np.array([0.3, -0.5], dtype=np.float32)  # x, time = 2·10/40 - 1
+    np.testing.assert_allclose(spec.achieved_subgoal(observation), [0.3, -0.5])
+    assert spec.is_achieved(spec.achieved_subgoal(observation), np.array([0.3, -0.5 + 2 / 40]))  # one step off
+    assert not spec.is_achieved(spec.achieved_subgoal(observation), np.array([0.3, -0.5 + 4 / 40]))  # two steps
+    model = make_static_hac(time_in_subgoal=True, max_episode_steps=40)
+    assert model.subgoal_spec.subgoal_dim == 2
+
+
+def test_bad_hac_inputs():
+    with pytest.raises(ValueError, match="at least 2 levels"):
+        HAC("MultiInputPolicy", make_gate_env(), n_levels=1)
+    with pytest.raises(ValueError, match="max_actions needs 2"):
+        HAC("MultiInputPolicy", make_gate_env(), n_levels=3, max_actions=[3])
