@@ -18,6 +18,11 @@ from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 GoalRewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 # (achieved_subgoal, subgoal) -> achieved?
 SubgoalAchievedFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# (achieved_goals) -> may they serve as hindsight goals?
+GoalFilterFn = Callable[[np.ndarray], np.ndarray]
+
+# Draws per batch entry when looking for a future transition whose achieved goal passes the goal filter.
+_FILTERED_GOAL_DRAWS = 8
 
 TIME_LEFT_KEY = "time_left"
 
@@ -43,6 +48,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
       (``n``), so the relabeled transition is terminal and rewarded exactly when ``n == 1``.
     - ``future_offset=1`` takes hindsight goals only from strictly later transitions of the episode.
     - Transitions added with ``hindsight=False`` (testing penalties) are only ever replayed as they are.
+    - ``hindsight_goal_filter`` restricts hindsight goals to achieved goals it accepts (Tennis2D: the ball's
+      second bounce).
 
     :param buffer_size: max number of transitions
     :param observation_space: the level's Dict observation space
@@ -61,6 +68,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
     :param goal_reward_fn: ``(next_achieved_goal, desired_goal, actions, segment_steps) -> (rewards, terminals)``
         for relabeled goals (required without ``timed_goals``)
     :param subgoal_achieved_fn: ``(achieved_subgoal, subgoal) -> bool`` (required with ``timed_goals``)
+    :param hindsight_goal_filter: ``(achieved_goals) -> bool`` mask of achieved goals usable as hindsight goals
+        (default: all)
     """
 
     def __init__(
@@ -81,6 +90,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         future_offset: int = 0,
         goal_reward_fn: GoalRewardFn | None = None,
         subgoal_achieved_fn: SubgoalAchievedFn | None = None,
+        hindsight_goal_filter: GoalFilterFn | None = None,
     ) -> None:
         if optimize_memory_usage or copy_info_dict:
             raise ValueError("HierarchicalReplayBuffer supports neither optimize_memory_usage nor copy_info_dict.")
@@ -117,7 +127,9 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self.future_offset = future_offset
         self.goal_reward_fn = goal_reward_fn
         self.subgoal_achieved_fn = subgoal_achieved_fn
+        self.hindsight_goal_filter = hindsight_goal_filter
         self.n_feeding_envs = n_envs
+        self.goal_source = np.ones((self.buffer_size, 1), dtype=bool)
         self.hindsight = np.zeros((self.buffer_size, 1), dtype=bool)
         self.segment_steps = np.zeros((self.buffer_size, 1), dtype=np.float32)
         self.ep_start = np.zeros((self.buffer_size, 1), dtype=np.int64)
@@ -132,6 +144,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         # Reward functions are bound to the algorithm; it attaches them again after loading.
         state["goal_reward_fn"] = None
         state["subgoal_achieved_fn"] = None
+        state["hindsight_goal_filter"] = None
         return state
 
     @property
@@ -229,6 +242,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self.timeouts[positions, 0] = False if timeouts is None or not self.handle_timeout_termination else timeouts
         self.hindsight[positions, 0] = True if hindsight is None else hindsight
         self.segment_steps[positions, 0] = 1.0 if segment_steps is None else segment_steps
+        if self.hindsight_goal_filter is not None:
+            self.goal_source[positions, 0] = self.hindsight_goal_filter(next_observations["achieved_goal"])
         self.ep_start[positions, 0] = self.pos
         self.ep_length[positions, 0] = length
         if self.pos + length >= self.buffer_size:
@@ -309,6 +324,10 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             # Uniform integer in [first_candidate, episode_length) where that range is not empty.
             span = np.maximum(episode_length - first_candidate, 1)
             chosen = first_candidate + np.floor(np.random.uniform(size=len(batch_indices)) * span).astype(np.int64)
+            if self.hindsight_goal_filter is not None:
+                chosen, has_candidate = self._redraw_filtered(
+                    chosen, has_candidate, first_candidate, span, episode_start
+                )
         elif self.goal_selection_strategy == GoalSelectionStrategy.FINAL:
             chosen = episode_length - 1
             has_candidate = chosen >= index_in_episode + self.future_offset
@@ -317,6 +336,25 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             has_candidate = np.ones(len(batch_indices), dtype=bool)
         future_indices = (episode_start + chosen) % self.buffer_size
         return future_indices, wants_hindsight & has_candidate
+
+    def _redraw_filtered(
+        self,
+        chosen: np.ndarray,
+        has_candidate: np.ndarray,
+        first_candidate: np.ndarray,
+        span: np.ndarray,
+        episode_start: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Redraw future transitions whose achieved goal the filter rejects; give up after a few draws."""
+        accepted = self.goal_source[(episode_start + chosen) % self.buffer_size, 0] & has_candidate
+        for _ in range(_FILTERED_GOAL_DRAWS - 1):
+            pending = np.flatnonzero(has_candidate & ~accepted)
+            if len(pending) == 0:
+                break
+            redrawn = first_candidate[pending] + np.floor(np.random.uniform(size=len(pending)) * span[pending])
+            chosen[pending] = redrawn.astype(np.int64)
+            accepted[pending] = self.goal_source[(episode_start[pending] + chosen[pending]) % self.buffer_size, 0]
+        return chosen, accepted
 
     def _relabel(
         self,

@@ -23,7 +23,7 @@ from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_hits.buffers import HierarchicalReplayBuffer
+from sb3_hits.buffers import GoalFilterFn, HierarchicalReplayBuffer
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
 
@@ -114,6 +114,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
     :param testing_fraction: share of subgoals tested (the levels below act deterministically)
     :param random_action_fraction: share of actions drawn uniformly at every level during training
+    :param hindsight_goal_filter: ``(achieved_goals) -> bool`` mask of the env's achieved goals that the top
+        level's HER may use as goals (default: ``env.unwrapped.hindsight_goal_filter`` if the env has one, else all)
     :param stats_window_size: episodes and segments averaged in the rollout logs
     :param tensorboard_log: TensorBoard log folder
     :param verbose: verbosity
@@ -138,6 +140,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
         random_action_fraction: float = 0.05,
+        hindsight_goal_filter: GoalFilterFn | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -181,6 +184,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self.random_action_fraction = random_action_fraction
         self.max_episode_steps = max_episode_steps
         self.subgoal_spec = subgoal_spec
+        self.hindsight_goal_filter = hindsight_goal_filter
         self._level_states: list[dict[str, Any]] | None = None
         self._rollout: Any = None
         if self.env is not None:
@@ -191,6 +195,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             if self.max_episode_steps is None:
                 self.max_episode_steps = episode_length_from_env(self.env)
             self._check_compute_reward(self.env)
+            if self.hindsight_goal_filter is None and self.env.has_attr("hindsight_goal_filter"):
+                self.hindsight_goal_filter = self.env.get_attr("hindsight_goal_filter", indices=[0])[0]
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -343,6 +349,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     def _attach_buffer_functions(self) -> None:
         """(Re)attach the reward functions that buffers need for hindsight goals."""
+        top_buffer = self.levels[-1].replay_buffer
+        assert isinstance(top_buffer, HierarchicalReplayBuffer)
+        top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
 
     # ------------------------------------------------------------------ env
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -72,6 +73,8 @@ class HAC(HierarchicalAlgorithm):
     :param max_episode_steps: T (default: from the env's registration)
     :param testing_fraction: share of tested subgoals
     :param random_action_fraction: share of uniform random actions at each level during training
+    :param hindsight_goal_filter: mask of achieved goals the top level's HER may use (default: the env's
+        ``hindsight_goal_filter`` if it has one)
     :param stats_window_size: window of the rollout logs
     :param tensorboard_log: TensorBoard log folder
     :param verbose: verbosity
@@ -97,6 +100,7 @@ class HAC(HierarchicalAlgorithm):
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
         random_action_fraction: float = 0.05,
+        hindsight_goal_filter: Callable[[np.ndarray], np.ndarray] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -116,6 +120,7 @@ class HAC(HierarchicalAlgorithm):
             max_episode_steps=max_episode_steps,
             testing_fraction=testing_fraction,
             random_action_fraction=random_action_fraction,
+            hindsight_goal_filter=hindsight_goal_filter,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             verbose=verbose,
@@ -197,6 +202,7 @@ class HAC(HierarchicalAlgorithm):
         )
 
     def _attach_buffer_functions(self) -> None:
+        super()._attach_buffer_functions()
         for level, learner in enumerate(self.levels):
             buffer = learner.replay_buffer
             assert isinstance(buffer, HierarchicalReplayBuffer)

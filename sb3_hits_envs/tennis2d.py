@@ -13,6 +13,17 @@ from gymnasium import spaces
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits_envs.base import SubgoalRenderMixin
 
+def second_bounce_goals(achieved_goal: np.ndarray) -> np.ndarray:
+    """
+    Which achieved goals the higher levels' HER may use: only those at the ball's second bounce (the paper's
+    choice for Tennis2D, since goals are second-bounce positions).
+
+    :param achieved_goal: shape ``(..., 4)``
+    :return: boolean mask of shape ``(...)``
+    """
+    return np.asarray(achieved_goal)[..., 2] > 0.5
+
+
 # Collision types of the shapes that callbacks react to.
 _BALL, _GROUND, _RACKET = 1, 2, 3
 # Shapes sharing this group never collide: the two rods and the ball (the ball only meets racket and ground).
@@ -157,6 +168,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
             indices=list(range(6)),
             low_observation_indices=list(range(6)),
         )
+        self.hindsight_goal_filter = second_bounce_goals
 
         self._desired_goal = np.array([0.5, 1.0, 1.0, 1.0], dtype=np.float32)
         self._n_bounces = 0

@@ -229,3 +229,18 @@ def test_sb3_style_add_caches_until_done():
     assert buffer.n_sampleable == 1  # env 1's episode is complete, env 0's is cached
     buffer.add(obs, obs, np.zeros((2, 1)), np.zeros(2), np.array([True, False]), [{}, {}])
     assert buffer.n_sampleable == 3
+
+
+def test_goal_filter_restricts_hindsight_goals():
+    buffer = HierarchicalReplayBuffer(
+        100, goal_space(), spaces.Box(-1, 1, shape=(1,)), n_sampled_goal=1_000_000, goal_reward_fn=goal_reward,
+        hindsight_goal_filter=lambda achieved: achieved[..., 0] >= 3.0, future_offset=1,
+    )
+    add_goal_episode(buffer, np.array([1.0, 2.0, 3.0, 4.0]))
+    np.random.seed(4)
+    samples = buffer.sample(400)
+    index = np.round(samples.actions.numpy()[:, 0] * 10).astype(int)
+    goals = samples.observations["desired_goal"].numpy()[:, 0]
+    # Only achieved goals 3 and 4 pass; the last transition has no later one and keeps its goal 5.
+    pairs = {(k, float(g)) for k, g in zip(index, goals)}
+    assert pairs == {(0, 3.0), (0, 4.0), (1, 3.0), (1, 4.0), (2, 4.0), (3, 5.0)}
