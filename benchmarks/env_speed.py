@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/env_speed.py                     # every env in ENVS
     python benchmarks/env_speed.py --envs Platforms-v1 --steps 20000
+    python benchmarks/env_speed.py --output benchmarks/results/env_speed.md
 
 Each env is made with ``gym.make`` (so the registered TimeLimit and checkers are included, as in training) and
 reset whenever an episode ends. Add an env by adding an entry to ``ENVS``.
@@ -13,6 +14,9 @@ reset whenever an episode ends. Add an env by adding an entry to ``ENVS``.
 from __future__ import annotations
 
 import argparse
+import pathlib
+import platform
+import sys
 import time
 from typing import Any
 
@@ -30,6 +34,7 @@ ENVS: dict[str, dict[str, Any]] = {
     "AntFourRooms-v1": {},
     "BallInCup-v1": {},
     "Tennis2D-v1": {},
+    "MomentumGate-v1": {},
 }
 
 
@@ -62,12 +67,24 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="*", default=list(ENVS), help="env ids (default: all in ENVS)")
     parser.add_argument("--steps", type=int, default=20_000, help="env steps per env")
+    parser.add_argument("--output", type=pathlib.Path, default=None, help="also write the table to this file")
     args = parser.parse_args()
-    print("| env | steps/s | µs/step |")
-    print("|---|---:|---:|")
+    lines = ["| env | steps/s | µs/step |", "|---|---:|---:|"]
+    print("\n".join(lines))
     for env_id in args.envs:
         rate = measure(env_id, args.steps, **ENVS.get(env_id, {}))
-        print(f"| {env_id} | {rate:,.0f} | {1e6 / rate:.1f} |", flush=True)
+        lines.append(f"| {env_id} | {rate:,.0f} | {1e6 / rate:.1f} |")
+        print(lines[-1], flush=True)
+    if args.output is not None:
+        header = [
+            "# Environment throughput (random actions, `gym.make`, one process)",
+            "",
+            f"Command: `python benchmarks/env_speed.py {' '.join(sys.argv[1:])}`",
+            f"Machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}.",
+            "",
+        ]
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text("\n".join([*header, *lines, ""]))
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from helpers import force_actions, make_static_hits, start_rollout, step
 from stable_baselines3 import TD3
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_hits import HiTS, SubgoalSpec
 from sb3_hits.buffers import TIME_LEFT_KEY
@@ -310,3 +310,20 @@ def test_bad_inputs_raise_clear_errors():
         HiTS("MultiInputPolicy", make_gate_env(), high_kwargs=dict(learning_rat=1e-3))
     with pytest.raises(gym.error.Error, match="doesn't exist"):
         HiTS("MultiInputPolicy", "NoSuchEnv-v0")
+
+
+@pytest.mark.parametrize("vec_env_class", [DummyVecEnv, SubprocVecEnv])
+def test_vectorized_envs_keep_one_hierarchy_state_each(vec_env_class):
+    env = vec_env_class([make_gate_env for _ in range(3)])
+    model = HiTS("MultiInputPolicy", env, subgoal_budget=2, seed=0,
+                 learner_kwargs=dict(buffer_size=4000, batch_size=16, policy_kwargs=dict(net_arch=[8])))
+    model.learn(600)
+    assert model.num_timesteps == 600
+    assert len(model._rollout.envs) == 3
+    # Every lower-level segment is stored whole: lengths within one segment agree.
+    buffer = model.low.replay_buffer
+    starts, lengths = buffer.ep_start[: buffer.pos, 0], buffer.ep_length[: buffer.pos, 0]
+    for position in range(buffer.pos):
+        assert starts[position] <= position < starts[position] + lengths[position]
+    assert lengths.max() <= np.ceil(model.delta_t_max)
+    env.close()
