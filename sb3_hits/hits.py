@@ -530,8 +530,12 @@ class HiTS(HierarchicalAlgorithm):
         """
         Env actions of the hierarchy; ``state`` carries each env's timed subgoal between calls.
 
+        ``predict`` cannot end an env's episode, so once the subgoal budget is used up the higher level keeps
+        emitting timed subgoals; ``state[2]`` counts them, and :func:`sb3_hits.evaluation.evaluate_hierarchy`
+        ends episodes at the budget as training does.
+
         :param observation: the env's Dict observation (one env or a batch from a VecEnv)
-        :param state: ``(subgoal, time_left)`` as returned by the previous call, or ``None`` at the start
+        :param state: ``(subgoal, time_left, subgoals_used)`` as returned by the previous call, or ``None``
         :param episode_start: per env, whether its episode just started (drops its timed subgoal)
         :param deterministic: mean actions at both levels (no random actions)
         :return: env actions and the new state
@@ -539,7 +543,7 @@ class HiTS(HierarchicalAlgorithm):
         assert self.subgoal_spec is not None and self.delta_t_max is not None
         if not isinstance(observation, dict):
             raise ValueError("HiTS expects the env's Dict observation (observation, achieved_goal, desired_goal).")
-        vectorized = is_vectorized_observation(observation, self.observation_space)
+        vectorized = is_vectorized_observation(observation, self.observation_space)  # type: ignore[arg-type]
         batch = {key: np.asarray(value, dtype=np.float32) for key, value in observation.items()}
         if not vectorized:
             batch = {key: value[None] for key, value in batch.items()}
@@ -547,22 +551,27 @@ class HiTS(HierarchicalAlgorithm):
         if state is None:
             subgoal = np.zeros((n_envs, self.subgoal_spec.subgoal_dim), dtype=np.float32)
             time_left = np.zeros(n_envs, dtype=np.float64)
+            subgoals_used = np.zeros(n_envs, dtype=np.int64)
         else:
             subgoal, time_left = np.array(state[0], dtype=np.float32), np.array(state[1], dtype=np.float64)
+            subgoals_used = np.array(state[2], dtype=np.int64)
         if episode_start is not None:
-            time_left[np.asarray(episode_start, dtype=bool).reshape(-1)] = 0.0
+            starting = np.asarray(episode_start, dtype=bool).reshape(-1)
+            time_left[starting] = 0.0
+            subgoals_used[starting] = 0
         needs_subgoal = np.flatnonzero(time_left <= 0.0)
         if len(needs_subgoal) > 0:
             high_actions = self._level_actions(
                 1, self._select(batch, needs_subgoal), deterministic=deterministic, explore=False
             )
             subgoal[needs_subgoal], time_left[needs_subgoal] = self.decode_timed_subgoal(high_actions)
+            subgoals_used[needs_subgoal] += 1
         low_observation = timed_goal_observation(
             self.subgoal_spec, batch["observation"], subgoal, time_left, self.delta_t_max
         )
         scaled = self._level_actions(0, low_observation, deterministic=deterministic, explore=False)
         actions = self._env_actions(scaled)
-        new_state = (subgoal, time_left - 1.0)
+        new_state = (subgoal, time_left - 1.0, subgoals_used)
         if not vectorized:
             actions = actions[0]
         return actions, new_state

@@ -327,3 +327,17 @@ def test_vectorized_envs_keep_one_hierarchy_state_each(vec_env_class):
         assert starts[position] <= position < starts[position] + lengths[position]
     assert lengths.max() <= np.ceil(model.delta_t_max)
     env.close()
+
+
+def test_evaluate_hierarchy_ends_episodes_at_the_budget():
+    from sb3_hits.evaluation import evaluate_hierarchy
+
+    model = make_static_hits()
+    force_actions(model, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    result = evaluate_hierarchy(model, make_gate_env(gate=False), n_eval_episodes=2, seed=0)
+    assert result["lengths"] == [6, 6]  # 2 timed subgoals of ⌈2.5⌉ = 3 steps
+    assert result["success_rate"] == 0.0 and result["mean_return"] == -6.0
+    no_budget = make_static_hits(subgoal_budget=None)
+    force_actions(no_budget, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    # Without a budget the episode runs until x = 0.5 is within 0.05 of the goal (0.546 for seed 0): 9 steps.
+    assert evaluate_hierarchy(no_budget, make_gate_env(gate=False), n_eval_episodes=1, seed=0)["lengths"] == [9]

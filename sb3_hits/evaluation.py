@@ -1,0 +1,66 @@
+"""Evaluation of a hierarchy as in training: episodes end when the subgoal budget is used up."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_hits.common import HierarchicalAlgorithm
+
+
+def _budget_used_up(model: HierarchicalAlgorithm, state: tuple[np.ndarray, ...], time_left_index: int) -> bool:
+    """Whether the next step would need a timed subgoal beyond the budget (HiTS) or top-level action (HAC)."""
+    budget = getattr(model, "subgoal_budget", None)
+    if budget is None:
+        return False
+    if time_left_index >= 0:  # HiTS: (subgoal, time_left, subgoals_used)
+        return bool(state[time_left_index][0] <= 0.0 and state[2][0] >= budget)
+    return bool(state[1][0, -1] >= budget)  # HAC: top-level actions are counted in counts[:, -1]
+
+
+def evaluate_hierarchy(
+    model: HierarchicalAlgorithm,
+    env: gym.Env,
+    n_eval_episodes: int = 10,
+    deterministic: bool = True,
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """
+    Run episodes with ``model.predict`` and end each one when the env ends it or the subgoal budget is used up.
+
+    :param model: a trained HiTS or HAC model
+    :param env: a single (not vectorized) goal-based env
+    :param n_eval_episodes: number of episodes
+    :param deterministic: mean actions at every level (the paper's evaluation)
+    :param seed: seed of the first episode's reset (then ``seed + i``)
+    :return: ``{"success_rate", "mean_return", "returns", "lengths", "successes"}``
+    """
+    from sb3_hits.hits import HiTS
+
+    time_left_index = 1 if isinstance(model, HiTS) else -1
+    returns, lengths, successes = [], [], []
+    for episode in range(n_eval_episodes):
+        observation, _ = env.reset(seed=None if seed is None else seed + episode)
+        state: tuple[np.ndarray, ...] | None = None
+        episode_return, length, success = 0.0, 0, False
+        while True:
+            action, state = model.predict(observation, state=state, deterministic=deterministic)
+            observation, reward, terminated, truncated, info = env.step(action)
+            episode_return += float(reward)
+            length += 1
+            success |= bool(info.get("is_success", reward == 0))
+            assert state is not None
+            if terminated or truncated or _budget_used_up(model, state, time_left_index):
+                break
+        returns.append(episode_return)
+        lengths.append(length)
+        successes.append(success)
+    return {
+        "success_rate": float(np.mean(successes)),
+        "mean_return": float(np.mean(returns)),
+        "returns": returns,
+        "lengths": lengths,
+        "successes": successes,
+    }
