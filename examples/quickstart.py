@@ -22,19 +22,10 @@ from stable_baselines3.common.monitor import Monitor
 
 import sb3_hits_envs  # noqa: F401  (registers the environments)
 from sb3_hits import HiTS
+from sb3_hits_envs.momentum_gate import HITS_KWARGS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-# Settings that learn MomentumGate-v1 in ~2e4 steps (see tests/test_learning.py).
-HITS_SETTINGS: dict = dict(
-    subgoal_budget=2,
-    learner_kwargs=dict(
-        buffer_size=100_000, batch_size=256, learning_rate=1e-3, gradient_steps=0.5,
-        policy_kwargs=dict(net_arch=[64, 64]),
-    ),
-)
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -45,7 +36,7 @@ def main() -> None:
     th.set_num_threads(1)  # small networks: one thread is fastest on CPU
     args.output.mkdir(parents=True, exist_ok=True)
 
-    model = HiTS("MultiInputPolicy", "MomentumGate-v1", seed=args.seed, **HITS_SETTINGS)
+    model = HiTS("MultiInputPolicy", "MomentumGate-v1", seed=args.seed, **HITS_KWARGS)
     eval_callback = EvalCallback(
         Monitor(gym.make("MomentumGate-v1")), n_eval_episodes=20, eval_freq=2_000, log_path=str(args.output),
         verbose=0,

@@ -115,3 +115,17 @@ class MomentumGateEnv(SubgoalRenderMixin, gym.Env):
             plt.pause(1.0 / self.metadata["render_fps"])
             return None
         return frame
+
+
+# HiTS settings that solve MomentumGate-v1 within ~1e4 steps (seed 0: tests/test_learning.py, examples/quickstart.py).
+HITS_KWARGS: dict[str, Any] = {
+    "subgoal_budget": None,
+    "delta_t_max": 50.0,
+    "learner_kwargs": {
+        "buffer_size": 100_000,
+        "batch_size": 256,
+        "learning_rate": 1e-3,
+        "gradient_steps": 0.5,
+        "policy_kwargs": {"net_arch": [64, 64]},
+    },
+}
