@@ -346,6 +346,7 @@ class HAC(HierarchicalAlgorithm):
                 rollout.episode_length[env_index] = 0
                 rollout.episode_success[env_index] = False
                 rollout.needs_goal[env_index] = True
+                rollout.counts[env_index] = 0
                 rollout.testing[env_index] = False
                 episodes_ended += 1
         self._last_obs = new_obs  # type: ignore[assignment]

@@ -95,3 +95,12 @@ def test_bad_hac_inputs():
         HAC("MultiInputPolicy", make_gate_env(), n_levels=1)
     with pytest.raises(ValueError, match="max_actions needs 2"):
         HAC("MultiInputPolicy", make_gate_env(), n_levels=3, max_actions=[3])
+
+
+def test_second_episode_starts_with_a_fresh_budget():
+    model = make_static_hac()
+    force_actions(model, {1: [-0.6], 0: [1.0]})
+    start_rollout(model)
+    step(model, 12)  # two episodes of 2 subgoals × 3 steps
+    np.testing.assert_array_equal(model.level_1.replay_buffer.ep_length[:4, 0], [2, 2, 2, 2])
+    assert model._episode_num == 2
