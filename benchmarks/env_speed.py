@@ -63,6 +63,26 @@ def measure(env_id: str, n_steps: int = 20_000, seed: int = 0, **make_kwargs: An
     return n_steps / elapsed
 
 
+def sac_update_seconds(n_updates: int = 200) -> float:
+    """Seconds per gradient step of SB3's SAC ([64, 64] nets, batch 256, one thread): the yardstick of an env step."""
+    import torch as th
+    from stable_baselines3 import SAC
+
+    th.set_num_threads(1)
+    model = SAC(
+        "MultiInputPolicy",
+        "MomentumGate-v1",
+        batch_size=256,
+        learning_starts=0,
+        policy_kwargs={"net_arch": [64, 64]},
+        seed=0,
+    )
+    model.learn(1_000)  # fill the buffer
+    start = time.perf_counter()
+    model.train(gradient_steps=n_updates, batch_size=256)
+    return (time.perf_counter() - start) / n_updates
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="*", default=list(ENVS), help="env ids (default: all in ENVS)")
@@ -75,6 +95,9 @@ def main() -> None:
         rate = measure(env_id, args.steps, **ENVS.get(env_id, {}))
         lines.append(f"| {env_id} | {rate:,.0f} | {1e6 / rate:.1f} |")
         print(lines[-1], flush=True)
+    update = sac_update_seconds()
+    lines += ["", f"One SB3 SAC gradient step ([64, 64], batch 256, one thread): {1e6 * update:,.0f} µs."]
+    print(lines[-1])
     if args.output is not None:
         header = [
             "# Environment throughput (random actions, `gym.make`, one process)",
