@@ -25,7 +25,8 @@ from sb3_hits import HiTS
 from sb3_hits_envs.momentum_gate import HITS_KWARGS
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -38,7 +39,10 @@ def main() -> None:
 
     model = HiTS("MultiInputPolicy", "MomentumGate-v1", seed=args.seed, **HITS_KWARGS)
     eval_callback = EvalCallback(
-        Monitor(gym.make("MomentumGate-v1")), n_eval_episodes=20, eval_freq=2_000, log_path=str(args.output),
+        Monitor(gym.make("MomentumGate-v1")),
+        n_eval_episodes=20,
+        eval_freq=2_000,
+        log_path=str(args.output),
         verbose=0,
     )
     start = time.time()
@@ -52,8 +56,9 @@ def main() -> None:
         print(f"step {step:>6d}: success rate {rate:.2f}")
     figure, axis = plt.subplots(figsize=(6, 3.5))
     axis.plot(steps, success, marker="o")
-    axis.set(xlabel="env steps", ylabel="success rate (deterministic)", ylim=(-0.05, 1.05),
-             title="HiTS on MomentumGate-v1")
+    axis.set(
+        xlabel="env steps", ylabel="success rate (deterministic)", ylim=(-0.05, 1.05), title="HiTS on MomentumGate-v1"
+    )
     axis.grid(alpha=0.3)
     figure.tight_layout()
     figure.savefig(args.output / "learning_curve.png", dpi=120)

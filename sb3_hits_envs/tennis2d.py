@@ -13,6 +13,7 @@ from gymnasium import spaces
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits_envs.base import SubgoalRenderMixin
 
+
 def second_bounce_goals(achieved_goal: np.ndarray) -> np.ndarray:
     """
     Which achieved goals the higher levels' HER may use: only those at the ball's second bounce (the paper's

@@ -102,4 +102,3 @@ class GateEnv(gym.Env):
 def make_gate_env(gate: bool = True, max_steps: int = 40, **kwargs: Any) -> gym.Env:
     """A :class:`GateEnv` with its time limit."""
     return gym.wrappers.TimeLimit(GateEnv(gate=gate, max_steps=max_steps, **kwargs), max_episode_steps=max_steps)
-

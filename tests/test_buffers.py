@@ -233,8 +233,13 @@ def test_sb3_style_add_caches_until_done():
 
 def test_goal_filter_restricts_hindsight_goals():
     buffer = HierarchicalReplayBuffer(
-        100, goal_space(), spaces.Box(-1, 1, shape=(1,)), n_sampled_goal=1_000_000, goal_reward_fn=goal_reward,
-        hindsight_goal_filter=lambda achieved: achieved[..., 0] >= 3.0, future_offset=1,
+        100,
+        goal_space(),
+        spaces.Box(-1, 1, shape=(1,)),
+        n_sampled_goal=1_000_000,
+        goal_reward_fn=goal_reward,
+        hindsight_goal_filter=lambda achieved: achieved[..., 0] >= 3.0,
+        future_offset=1,
     )
     add_goal_episode(buffer, np.array([1.0, 2.0, 3.0, 4.0]))
     np.random.seed(4)

@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
+from dynamic_goal_env import make_gate_env
 from helpers import force_actions, start_rollout, step
 from stable_baselines3.common.evaluation import evaluate_policy
 from torch import nn
 
-from dynamic_goal_env import make_gate_env
 from sb3_hits import HAC
 from sb3_hits.hac import with_time_dimension
 
@@ -62,7 +62,11 @@ def test_all_levels_have_log_sigmoid_critics():
 @pytest.mark.parametrize("n_levels", [2, 3])
 def test_hac_learns_and_predicts_with_n_levels(n_levels, tmp_path):
     model = HAC(
-        "MultiInputPolicy", make_gate_env(gate=False), n_levels=n_levels, subgoal_budget=4, seed=0,
+        "MultiInputPolicy",
+        make_gate_env(gate=False),
+        n_levels=n_levels,
+        subgoal_budget=4,
+        seed=0,
         learner_kwargs=dict(buffer_size=2000, batch_size=16, policy_kwargs=dict(net_arch=[8])),
     )
     assert model.max_actions == ([10] if n_levels == 2 else [4, 4])  # (40 / 4) ** (1 / (n_levels - 1))
@@ -73,8 +77,9 @@ def test_hac_learns_and_predicts_with_n_levels(n_levels, tmp_path):
     model.save(tmp_path / "hac")
     loaded = HAC.load(tmp_path / "hac", env=make_gate_env(gate=False))
     observation, _ = make_gate_env(gate=False).reset(seed=1)
-    np.testing.assert_array_equal(model.predict(observation, deterministic=True)[0],
-                                  loaded.predict(observation, deterministic=True)[0])
+    np.testing.assert_array_equal(
+        model.predict(observation, deterministic=True)[0], loaded.predict(observation, deterministic=True)[0]
+    )
 
 
 def test_hac_time_subgoal_spec():

@@ -315,8 +315,13 @@ def test_bad_inputs_raise_clear_errors():
 @pytest.mark.parametrize("vec_env_class", [DummyVecEnv, SubprocVecEnv])
 def test_vectorized_envs_keep_one_hierarchy_state_each(vec_env_class):
     env = vec_env_class([make_gate_env for _ in range(3)])
-    model = HiTS("MultiInputPolicy", env, subgoal_budget=2, seed=0,
-                 learner_kwargs=dict(buffer_size=4000, batch_size=16, policy_kwargs=dict(net_arch=[8])))
+    model = HiTS(
+        "MultiInputPolicy",
+        env,
+        subgoal_budget=2,
+        seed=0,
+        learner_kwargs=dict(buffer_size=4000, batch_size=16, policy_kwargs=dict(net_arch=[8])),
+    )
     model.learn(600)
     assert model.num_timesteps == 600
     assert len(model._rollout.envs) == 3

@@ -5,9 +5,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from dynamic_goal_env import make_gate_env
 from stable_baselines3 import SAC, HerReplayBuffer
 
-from dynamic_goal_env import make_gate_env
 from sb3_hits import HAC, HiTS
 from sb3_hits.evaluation import evaluate_hierarchy
 from sb3_hits_envs.momentum_gate import HITS_KWARGS, MomentumGateEnv
@@ -49,7 +49,8 @@ def test_hits_learns_the_timing_task_where_sac_her_does_not():
     total_steps = 16_000
     hits = HiTS("MultiInputPolicy", make_momentum_gate(), seed=0, **HITS_KWARGS)
     hits_curve = learning_curve(
-        hits, total_steps,
+        hits,
+        total_steps,
         lambda model: evaluate_hierarchy(model, make_momentum_gate(), N_EVAL_EPISODES, seed=10_000)["success_rate"],
         stop_at=0.8,
     )
@@ -59,14 +60,22 @@ def test_hits_learns_the_timing_task_where_sac_her_does_not():
     # SAC+HER with the same env steps and the same gradient steps per env step (summed over HiTS's levels).
     learner = HITS_KWARGS["learner_kwargs"]
     sac = SAC(
-        "MultiInputPolicy", make_momentum_gate(), seed=0, replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs=dict(n_sampled_goal=3), learning_starts=200, gamma=0.98,
-        gradient_steps=round(2 * learner["gradient_steps"]), buffer_size=learner["buffer_size"],
-        batch_size=learner["batch_size"], learning_rate=learner["learning_rate"],
+        "MultiInputPolicy",
+        make_momentum_gate(),
+        seed=0,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs=dict(n_sampled_goal=3),
+        learning_starts=200,
+        gamma=0.98,
+        gradient_steps=round(2 * learner["gradient_steps"]),
+        buffer_size=learner["buffer_size"],
+        batch_size=learner["batch_size"],
+        learning_rate=learner["learning_rate"],
         policy_kwargs=learner["policy_kwargs"],
     )
-    sac_curve = learning_curve(sac, total_steps, lambda model: success_rate_of_flat_agent(
-        model, make_momentum_gate(), N_EVAL_EPISODES))
+    sac_curve = learning_curve(
+        sac, total_steps, lambda model: success_rate_of_flat_agent(model, make_momentum_gate(), N_EVAL_EPISODES)
+    )
     print("SAC+HER success per 2k steps:", sac_curve)
     assert max(sac_curve) <= max(hits_curve) - 0.4
 
@@ -74,12 +83,21 @@ def test_hits_learns_the_timing_task_where_sac_her_does_not():
 def test_hac_learns_a_static_reach_task():
     env = make_gate_env(gate=False)
     model = HAC(
-        "MultiInputPolicy", env, subgoal_budget=4, seed=0,
-        learner_kwargs=dict(buffer_size=50_000, batch_size=256, learning_rate=1e-3, gradient_steps=0.5,
-                            policy_kwargs=dict(net_arch=[64, 64])),
+        "MultiInputPolicy",
+        env,
+        subgoal_budget=4,
+        seed=0,
+        learner_kwargs=dict(
+            buffer_size=50_000,
+            batch_size=256,
+            learning_rate=1e-3,
+            gradient_steps=0.5,
+            policy_kwargs=dict(net_arch=[64, 64]),
+        ),
     )
     curve = learning_curve(
-        model, 12_000,
+        model,
+        12_000,
         lambda m: evaluate_hierarchy(m, make_gate_env(gate=False), N_EVAL_EPISODES, seed=10_000)["success_rate"],
         stop_at=0.8,
     )

@@ -1,9 +1,9 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from dynamic_goal_env import make_gate_env
 from gymnasium.utils.env_checker import check_env
 
-from dynamic_goal_env import make_gate_env
 from sb3_hits import TimedGoalWrapper
 from sb3_hits.buffers import TIME_LEFT_KEY
 

@@ -7,8 +7,15 @@ import sb3_hits_envs
 import sb3_hits_envs.momentum_gate
 from sb3_hits import HAC, HiTS
 
-CHEAP_ENVS = ["Platforms-v1", "PlatformsTime-v1", "Drawbridge-v1", "Tennis2D-v1", "PendulumHAC-v1", "UR5Reacher-v1",
-              "MomentumGate-v1"]
+CHEAP_ENVS = [
+    "Platforms-v1",
+    "PlatformsTime-v1",
+    "Drawbridge-v1",
+    "Tennis2D-v1",
+    "PendulumHAC-v1",
+    "UR5Reacher-v1",
+    "MomentumGate-v1",
+]
 
 
 @pytest.mark.parametrize("env_id", sb3_hits_envs.ENV_IDS)
@@ -28,8 +35,13 @@ def test_every_env_is_registered_with_a_fitting_subgoal_spec(env_id):
 def test_hierarchies_train_on_every_env(env_id):
     budget = 5
     for algorithm in (HiTS, HAC):
-        model = algorithm("MultiInputPolicy", env_id, subgoal_budget=budget, seed=0,
-                          learner_kwargs=dict(buffer_size=2000, batch_size=8, policy_kwargs=dict(net_arch=[8])))
+        model = algorithm(
+            "MultiInputPolicy",
+            env_id,
+            subgoal_budget=budget,
+            seed=0,
+            learner_kwargs=dict(buffer_size=2000, batch_size=8, policy_kwargs=dict(net_arch=[8])),
+        )
         model.learn(150)
         assert model.num_timesteps == 150
 
