@@ -1,0 +1,268 @@
+"""
+Reproduction runs: several seeds of HiTS, HAC, HAC+time or SAC+HER on one env, resumable.
+
+    python benchmarks/reproduce.py run --algo hits --env Drawbridge-v1 --seeds 0 1 2 --steps 500000 --workers 2
+    python benchmarks/reproduce.py report --env Drawbridge-v1
+
+``run`` trains each seed in its own worker process (one torch thread each), evaluates the deterministic policy
+every ``--eval-every`` steps (success rate and return; hierarchies end episodes at their subgoal budget, as in
+training) and checkpoints after every evaluation: model, replay buffers, evaluation log and RNG states. Started
+again with the same arguments, a run continues where its last checkpoint stopped (the episode that was running
+is lost). Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/`` (``--hyperparams`` to choose
+another file). ``report`` reads every run's CSV under ``benchmarks/results/<env>/`` and writes a learning-curve
+plot (mean ± std over seeds) and a markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import multiprocessing
+import pathlib
+import pickle
+import random
+import time
+from typing import Any
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+CHECKPOINTS = ROOT / "benchmarks" / "checkpoints"  # large files, not committed
+HYPERPARAMS = ROOT / "rl_zoo_hyperparams"
+# Envs whose objective is the return (the paper's Drawbridge and Ball in cup); the others report success.
+RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
+CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
+
+
+def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> dict[str, Any]:
+    """
+    The keyword arguments of one algorithm on one env from an rl-zoo style yml file.
+
+    :param algo: ``hits``, ``hac``, ``hac_time`` or ``sac``
+    :param env_id: registered env id
+    :param path: yml file (default ``rl_zoo_hyperparams/<algo>.yml``; HAC+time reads ``hac.yml``)
+    :return: constructor keyword arguments (``policy`` and ``n_timesteps`` removed)
+    """
+    import yaml
+
+    path = path or HYPERPARAMS / f"{'hac' if algo == 'hac_time' else algo}.yml"
+    entries = yaml.safe_load(path.read_text())
+    if env_id not in entries:
+        raise KeyError(f"{path} has no entry for {env_id}; it has {sorted(entries)}.")
+    settings = _evaluate_dict_strings(dict(entries[env_id]))
+    for key in ("policy", "n_timesteps", "normalize", "n_envs", "env_wrapper", "replay_buffer_class"):
+        settings.pop(key, None)
+    if algo == "hac_time":
+        settings["time_in_subgoal"] = True
+    return settings
+
+
+def _evaluate_dict_strings(settings: dict[str, Any]) -> dict[str, Any]:
+    """rl-zoo writes nested arguments as strings such as ``"dict(net_arch=[64, 64])"``: turn them into dicts."""
+    for key, value in settings.items():
+        if isinstance(value, str) and value.startswith("dict("):
+            settings[key] = eval(value, {"dict": dict})
+        elif isinstance(value, dict):
+            settings[key] = _evaluate_dict_strings(dict(value))
+    return settings
+
+
+def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any]) -> Any:
+    """Build a fresh model (SAC+HER for ``sac``)."""
+    import sb3_hits_envs  # noqa: F401
+    from stable_baselines3 import SAC, HerReplayBuffer
+
+    from sb3_hits import HAC, HiTS
+
+    if algo == "hits":
+        return HiTS("MultiInputPolicy", env_id, seed=seed, **settings)
+    if algo in ("hac", "hac_time"):
+        return HAC("MultiInputPolicy", env_id, seed=seed, **settings)
+    if algo == "sac":
+        settings = {"replay_buffer_class": HerReplayBuffer, **settings}
+        return SAC("MultiInputPolicy", env_id, seed=seed, **settings)
+    raise ValueError(f"Unknown algo {algo!r}: use hits, hac, hac_time or sac.")
+
+
+def evaluate(model: Any, env_id: str, n_episodes: int) -> tuple[float, float]:
+    """Deterministic success rate and mean return, on fixed evaluation seeds."""
+    import gymnasium as gym
+
+    from sb3_hits.common import HierarchicalAlgorithm
+    from sb3_hits.evaluation import evaluate_hierarchy
+
+    env = gym.make(env_id)
+    if isinstance(model, HierarchicalAlgorithm):
+        result = evaluate_hierarchy(model, env, n_episodes, deterministic=True, seed=100_000)
+        return result["success_rate"], result["mean_return"]
+    successes, returns = [], []
+    for episode in range(n_episodes):
+        observation, _ = env.reset(seed=100_000 + episode)
+        episode_return, success, done = 0.0, False, False
+        while not done:
+            action, _ = model.predict(observation, deterministic=True)
+            observation, reward, terminated, truncated, info = env.step(action)
+            episode_return += float(reward)
+            success |= bool(info.get("is_success", False))
+            done = terminated or truncated
+        successes.append(success)
+        returns.append(episode_return)
+    return float(np.mean(successes)), float(np.mean(returns))
+
+
+def run_paths(algo: str, env_id: str, seed: int) -> tuple[pathlib.Path, pathlib.Path]:
+    """Checkpoint folder and result CSV of one run."""
+    name = f"{algo}_seed{seed}"
+    return CHECKPOINTS / env_id / name, RESULTS / env_id / f"{name}.csv"
+
+
+def save_checkpoint(model: Any, folder: pathlib.Path) -> None:
+    """Model, replay buffers and RNG states, written so that an interrupted save leaves the last one usable."""
+    import torch as th
+
+    staging = folder.with_name(folder.name + ".saving")
+    staging.mkdir(parents=True, exist_ok=True)
+    model.save(staging / "model.zip")
+    model.save_replay_buffer(staging / "buffers.pkl")
+    rng = {"numpy": np.random.get_state(), "torch": th.get_rng_state(), "python": random.getstate()}
+    (staging / "rng.pkl").write_bytes(pickle.dumps(rng))
+    if folder.exists():
+        for path in folder.iterdir():
+            path.unlink()
+        folder.rmdir()
+    staging.rename(folder)
+
+
+def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path) -> Any:
+    """Restore a model, its replay buffers and the RNG states."""
+    import gymnasium as gym
+    import torch as th
+    from stable_baselines3 import SAC
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HAC, HiTS
+
+    model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": SAC}[algo]
+    model = model_class.load(folder / "model.zip", env=gym.make(env_id))
+    model.load_replay_buffer(folder / "buffers.pkl")
+    rng = pickle.loads((folder / "rng.pkl").read_bytes())
+    np.random.set_state(rng["numpy"])
+    th.set_rng_state(rng["torch"])
+    random.setstate(rng["python"])
+    return model
+
+
+def run_seed(job: dict[str, Any]) -> str:
+    """Train one seed to ``job["steps"]``, resuming from its checkpoint if there is one."""
+    import torch as th
+
+    th.set_num_threads(1)
+    algo, env_id, seed = job["algo"], job["env"], job["seed"]
+    folder, csv_path = run_paths(algo, env_id, seed)
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    if (folder / "model.zip").exists():
+        model = load_checkpoint(algo, env_id, folder)
+        elapsed = _last_wall_seconds(csv_path)
+    else:
+        model = make_model(algo, env_id, seed, load_settings(algo, env_id, job.get("hyperparams")))
+        elapsed = 0.0
+        with csv_path.open("w", newline="") as handle:
+            csv.writer(handle).writerow(CSV_FIELDS)
+    while model.num_timesteps < job["steps"]:
+        chunk = min(job["eval_every"], job["steps"] - model.num_timesteps)
+        start = time.time()
+        model.learn(chunk, reset_num_timesteps=False)
+        elapsed += time.time() - start
+        success, mean_return = evaluate(model, env_id, job["eval_episodes"])
+        with csv_path.open("a", newline="") as handle:
+            csv.writer(handle).writerow([model.num_timesteps, success, mean_return, round(elapsed, 1)])
+        save_checkpoint(model, folder)
+        print(f"{env_id} {algo} seed {seed}: {model.num_timesteps} steps, success {success:.2f}, "
+              f"return {mean_return:.1f}, {elapsed / 60:.1f} min", flush=True)
+    return f"{algo} seed {seed} done at {model.num_timesteps} steps"
+
+
+def _last_wall_seconds(csv_path: pathlib.Path) -> float:
+    rows = list(csv.DictReader(csv_path.open()))
+    return float(rows[-1]["wall_seconds"]) if rows else 0.0
+
+
+def read_runs(env_id: str) -> dict[str, dict[int, list[dict[str, float]]]]:
+    """All result CSVs of an env: ``{algo: {seed: rows}}``."""
+    runs: dict[str, dict[int, list[dict[str, float]]]] = {}
+    for path in sorted((RESULTS / env_id).glob("*_seed*.csv")):
+        algo, seed = path.stem.rsplit("_seed", 1)
+        rows = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(path.open())]
+        if rows:
+            runs.setdefault(algo, {})[int(seed)] = rows
+    return runs
+
+
+def report(env_id: str) -> None:
+    """Write ``benchmarks/results/<env>/curves.png`` and ``table.md`` from the runs' CSVs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = read_runs(env_id)
+    if not runs:
+        raise SystemExit(f"No runs under {RESULTS / env_id}.")
+    metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
+    figure, axis = plt.subplots(figsize=(6.5, 4))
+    table = [f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies", "",
+             "| algo | seeds | steps reached (per seed) | final mean ± std | wall-clock per 1e5 steps |",
+             "|---|---|---|---|---|"]
+    for algo, seeds in sorted(runs.items()):
+        common = min(len(rows) for rows in seeds.values())
+        steps = np.array([row["steps"] for row in next(iter(seeds.values()))[:common]])
+        values = np.array([[row[metric] for row in rows[:common]] for rows in seeds.values()])
+        mean, std = values.mean(axis=0), values.std(axis=0)
+        axis.plot(steps, mean, label=f"{algo} ({len(seeds)} seeds)")
+        axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
+        per_1e5 = np.mean([rows[-1]["wall_seconds"] / rows[-1]["steps"] * 1e5 / 60 for rows in seeds.values()])
+        table.append(f"| {algo} | {len(seeds)} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
+                     f"| {per_1e5:.1f} min |")
+    axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=env_id)
+    axis.grid(alpha=0.3)
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(RESULTS / env_id / "curves.png", dpi=120)
+    (RESULTS / env_id / "table.md").write_text("\n".join([*table, ""]))
+    print("\n".join(table))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="train (or resume) seeds")
+    run.add_argument("--algo", required=True, choices=["hits", "hac", "hac_time", "sac"])
+    run.add_argument("--env", required=True)
+    run.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    run.add_argument("--steps", type=int, required=True)
+    run.add_argument("--eval-every", type=int, default=10_000)
+    run.add_argument("--eval-episodes", type=int, default=10)
+    run.add_argument("--workers", type=int, default=2)
+    run.add_argument("--hyperparams", type=pathlib.Path, default=None)
+    summary = commands.add_parser("report", help="plot and tabulate an env's runs")
+    summary.add_argument("--env", required=True)
+    args = parser.parse_args()
+    if args.command == "report":
+        report(args.env)
+        return
+    jobs = [
+        {"algo": args.algo, "env": args.env, "seed": seed, "steps": args.steps, "eval_every": args.eval_every,
+         "eval_episodes": args.eval_episodes, "hyperparams": args.hyperparams}
+        for seed in args.seeds
+    ]
+    print(json.dumps({key: str(value) for key, value in vars(args).items()}))
+    with multiprocessing.get_context("spawn").Pool(min(args.workers, len(jobs)), maxtasksperchild=1) as pool:
+        for message in pool.imap_unordered(run_seed, jobs):
+            print(message, flush=True)
+
+
+if __name__ == "__main__":
+    main()
