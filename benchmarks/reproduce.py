@@ -179,8 +179,11 @@ def run_seed(job: dict[str, Any]) -> str:
         with csv_path.open("a", newline="") as handle:
             csv.writer(handle).writerow([model.num_timesteps, success, mean_return, round(elapsed, 1)])
         save_checkpoint(model, folder)
-        print(f"{env_id} {algo} seed {seed}: {model.num_timesteps} steps, success {success:.2f}, "
-              f"return {mean_return:.1f}, {elapsed / 60:.1f} min", flush=True)
+        print(
+            f"{env_id} {algo} seed {seed}: {model.num_timesteps} steps, success {success:.2f}, "
+            f"return {mean_return:.1f}, {elapsed / 60:.1f} min",
+            flush=True,
+        )
     return f"{algo} seed {seed} done at {model.num_timesteps} steps"
 
 
@@ -212,9 +215,12 @@ def report(env_id: str) -> None:
         raise SystemExit(f"No runs under {RESULTS / env_id}.")
     metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
     figure, axis = plt.subplots(figsize=(6.5, 4))
-    table = [f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies", "",
-             "| algo | seeds | steps reached (per seed) | final mean ± std | wall-clock per 1e5 steps |",
-             "|---|---|---|---|---|"]
+    table = [
+        f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
+        "",
+        "| algo | seeds | steps reached (per seed) | final mean ± std | wall-clock per 1e5 steps |",
+        "|---|---|---|---|---|",
+    ]
     for algo, seeds in sorted(runs.items()):
         common = min(len(rows) for rows in seeds.values())
         steps = np.array([row["steps"] for row in next(iter(seeds.values()))[:common]])
@@ -224,8 +230,10 @@ def report(env_id: str) -> None:
         axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
         reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
         per_1e5 = np.mean([rows[-1]["wall_seconds"] / rows[-1]["steps"] * 1e5 / 60 for rows in seeds.values()])
-        table.append(f"| {algo} | {len(seeds)} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
-                     f"| {per_1e5:.1f} min |")
+        table.append(
+            f"| {algo} | {len(seeds)} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
+            f"| {per_1e5:.1f} min |"
+        )
     axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=env_id)
     axis.grid(alpha=0.3)
     axis.legend()
@@ -254,8 +262,15 @@ def main() -> None:
         report(args.env)
         return
     jobs = [
-        {"algo": args.algo, "env": args.env, "seed": seed, "steps": args.steps, "eval_every": args.eval_every,
-         "eval_episodes": args.eval_episodes, "hyperparams": args.hyperparams}
+        {
+            "algo": args.algo,
+            "env": args.env,
+            "seed": seed,
+            "steps": args.steps,
+            "eval_every": args.eval_every,
+            "eval_episodes": args.eval_episodes,
+            "hyperparams": args.hyperparams,
+        }
         for seed in args.seeds
     ]
     print(json.dumps({key: str(value) for key, value in vars(args).items()}))

@@ -10,14 +10,20 @@ import numpy as np
 from sb3_hits.common import HierarchicalAlgorithm
 
 
-def _budget_used_up(model: HierarchicalAlgorithm, state: tuple[np.ndarray, ...], time_left_index: int) -> bool:
-    """Whether the next step would need a timed subgoal beyond the budget (HiTS) or top-level action (HAC)."""
+def _beyond_budget(model: HierarchicalAlgorithm, state: tuple[np.ndarray, ...]) -> bool:
+    """
+    Whether ``predict`` has just gone past the subgoal budget, so that training would have ended the episode
+    before this step: HiTS emitted timed subgoal number budget + 1 (``state[2]``), or HAC's top level completed
+    its last budgeted action (``state[1][:, -1]``).
+    """
     budget = getattr(model, "subgoal_budget", None)
     if budget is None:
         return False
-    if time_left_index >= 0:  # HiTS: (subgoal, time_left, subgoals_used)
-        return bool(state[time_left_index][0] <= 0.0 and state[2][0] >= budget)
-    return bool(state[1][0, -1] >= budget)  # HAC: top-level actions are counted in counts[:, -1]
+    from sb3_hits.hits import HiTS
+
+    if isinstance(model, HiTS):
+        return bool(state[2][0] > budget)
+    return bool(state[1][0, -1] >= budget)
 
 
 def evaluate_hierarchy(
@@ -37,9 +43,6 @@ def evaluate_hierarchy(
     :param seed: seed of the first episode's reset (then ``seed + i``)
     :return: ``{"success_rate", "mean_return", "returns", "lengths", "successes"}``
     """
-    from sb3_hits.hits import HiTS
-
-    time_left_index = 1 if isinstance(model, HiTS) else -1
     returns, lengths, successes = [], [], []
     for episode in range(n_eval_episodes):
         observation, _ = env.reset(seed=None if seed is None else seed + episode)
@@ -47,12 +50,14 @@ def evaluate_hierarchy(
         episode_return, length, success = 0.0, 0, False
         while True:
             action, state = model.predict(observation, state=state, deterministic=deterministic)
+            assert state is not None
+            if _beyond_budget(model, state):
+                break
             observation, reward, terminated, truncated, info = env.step(action)
             episode_return += float(reward)
             length += 1
             success |= bool(info.get("is_success", reward == 0))
-            assert state is not None
-            if terminated or truncated or _budget_used_up(model, state, time_left_index):
+            if terminated or truncated:
                 break
         returns.append(episode_return)
         lengths.append(length)

@@ -109,3 +109,12 @@ def test_second_episode_starts_with_a_fresh_budget():
     step(model, 12)  # two episodes of 2 subgoals × 3 steps
     np.testing.assert_array_equal(model.level_1.replay_buffer.ep_length[:4, 0], [2, 2, 2, 2])
     assert model._episode_num == 2
+
+
+def test_evaluate_hierarchy_ends_hac_episodes_at_the_budget():
+    from sb3_hits.evaluation import evaluate_hierarchy
+
+    model = make_static_hac()
+    force_actions(model, {1: [-0.6], 0: [1.0]})  # every subgoal missed: H = 3 steps each, budget 2
+    result = evaluate_hierarchy(model, make_gate_env(gate=False), n_eval_episodes=1, seed=0)
+    assert result["lengths"] == [6]
