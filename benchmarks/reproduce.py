@@ -71,9 +71,9 @@ def _evaluate_dict_strings(settings: dict[str, Any]) -> dict[str, Any]:
 
 def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any]) -> Any:
     """Build a fresh model (SAC+HER for ``sac``)."""
-    import sb3_hits_envs  # noqa: F401
     from stable_baselines3 import SAC, HerReplayBuffer
 
+    import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, HiTS
 
     if algo == "hits":
@@ -126,7 +126,8 @@ def save_checkpoint(model: Any, folder: pathlib.Path) -> None:
     staging.mkdir(parents=True, exist_ok=True)
     model.save(staging / "model.zip")
     model.save_replay_buffer(staging / "buffers.pkl")
-    rng = {"numpy": np.random.get_state(), "torch": th.get_rng_state(), "python": random.getstate()}
+    # SB3 samples replay batches from NumPy's global generator: its state is part of the run.
+    rng = {"numpy": np.random.get_state(), "torch": th.get_rng_state(), "python": random.getstate()}  # noqa: NPY002
     (staging / "rng.pkl").write_bytes(pickle.dumps(rng))
     if folder.exists():
         for path in folder.iterdir():
@@ -148,7 +149,7 @@ def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path) -> Any:
     model = model_class.load(folder / "model.zip", env=gym.make(env_id))
     model.load_replay_buffer(folder / "buffers.pkl")
     rng = pickle.loads((folder / "rng.pkl").read_bytes())
-    np.random.set_state(rng["numpy"])
+    np.random.set_state(rng["numpy"])  # noqa: NPY002
     th.set_rng_state(rng["torch"])
     random.setstate(rng["python"])
     return model
