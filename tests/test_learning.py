@@ -104,3 +104,47 @@ def test_hac_learns_a_static_reach_task():
     print("HAC success per 2k steps:", curve)
     assert max(curve) >= 0.8
     assert np.isfinite(curve).all()
+
+
+def test_sb3_sac_learns_timed_subgoals_through_the_wrapper_and_buffer():
+    """SB3's own SAC loop on the lower level's SMDP, with timed-goal HER from HierarchicalReplayBuffer."""
+    from stable_baselines3 import SAC
+
+    from sb3_hits import HierarchicalReplayBuffer, TimedGoalWrapper
+
+    env = TimedGoalWrapper(make_gate_env(gate=False), delta_t_max=10.0)
+
+    def reachable_timed_subgoal(rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        steps = int(rng.integers(1, 11))
+        target = np.clip(env.unwrapped.x + rng.uniform(-0.1, 0.1) * steps, -1.0, 1.0)
+        return np.array([target], dtype=np.float32), float(steps)
+
+    env.subgoal_sampler = reachable_timed_subgoal
+    model = SAC(
+        "MultiInputPolicy",
+        env,
+        replay_buffer_class=HierarchicalReplayBuffer,
+        seed=0,
+        learning_starts=500,
+        replay_buffer_kwargs=dict(
+            timed_goals=True, delta_t_max=10.0, subgoal_achieved_fn=env.subgoal_spec.is_achieved, n_sampled_goal=3
+        ),
+        learning_rate=1e-3,
+        batch_size=256,
+        policy_kwargs=dict(net_arch=[64, 64]),
+    )
+
+    def timed_success(model: SAC) -> float:
+        achieved = []
+        for _ in range(40):
+            observation, _ = env.reset()
+            terminated = truncated = False
+            while not (terminated or truncated):
+                action, _ = model.predict(observation, deterministic=True)
+                observation, reward, terminated, truncated, _ = env.step(action)
+            achieved.append(reward > 0)
+        return float(np.mean(achieved))
+
+    curve = learning_curve(model, 6_000, timed_success, stop_at=0.7)
+    print("timed-subgoal success per 2k steps:", curve)
+    assert max(curve) >= 0.7

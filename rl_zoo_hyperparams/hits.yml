@@ -1,0 +1,153 @@
+# HiTS (sb3_hits.HiTS) hyperparameters in rl-zoo's format, one entry per environment of sb3_hits_envs.
+#
+# Values come from the paper's tuned configurations (SPEC §5) translated to SB3's names:
+#   learner_kwargs    what both levels share (learning rate, τ, network, batch size, gradient steps per env
+#                     step, learning_starts = env steps of uniform random actions before training);
+#   low_kwargs        the lower level (level 0): entropy coefficient and discount;
+#   high_kwargs       the higher level (level 1);
+#   ent_coef          a float is a fixed α; "auto" is SAC's entropy tuning towards target_entropy;
+#   delta_t_cost      w of the released reward form (0 if the goal is reached, else -1) - w·Δt/Δt_max;
+#   subgoal_budget    timed subgoals per episode; Δt_max = T / subgoal_budget.
+# A value marked "not tuned" is not given by the paper: it is a sensible choice, not a tuned one.
+# Override any value on the command line, e.g. `-params high.learning_rate:1e-3 batch_size:256`.
+
+Platforms-v1:
+  n_timesteps: !!float 5e6
+  policy: MultiInputPolicy
+  subgoal_budget: 10
+  delta_t_cost: 0.0532
+  learner_kwargs:
+    learning_rate: 1.94e-4
+    tau: 0.0214
+    batch_size: 512
+    gradient_steps: 0.5
+    learning_starts: 20000
+    policy_kwargs: {net_arch: [32, 32]}
+  low_kwargs: {ent_coef: 0.00419, gamma: 0.99}
+  high_kwargs: {ent_coef: 1.117, gamma: 0.97}
+
+# Platforms with the episode time in the observation (made for HAC+time); HiTS runs on it unchanged.
+PlatformsTime-v1:  # not tuned: the values of Platforms-v1
+  n_timesteps: !!float 5e6
+  policy: MultiInputPolicy
+  subgoal_budget: 10
+  delta_t_cost: 0.0532
+  learner_kwargs:
+    learning_rate: 1.94e-4
+    tau: 0.0214
+    batch_size: 512
+    gradient_steps: 0.5
+    learning_starts: 20000
+    policy_kwargs: {net_arch: [32, 32]}
+  low_kwargs: {ent_coef: 0.00419, gamma: 0.99}
+  high_kwargs: {ent_coef: 1.117, gamma: 0.97}
+
+Drawbridge-v1:
+  n_timesteps: !!float 5e5
+  policy: MultiInputPolicy
+  subgoal_budget: 5
+  delta_t_cost: 2.2555
+  learner_kwargs:
+    learning_rate: 7.23e-5
+    tau: 0.314
+    batch_size: 256
+    gradient_steps: 1.0
+    learning_starts: 0
+    policy_kwargs: {net_arch: [32, 32]}
+  low_kwargs: {ent_coef: 0.0541, gamma: 0.99}
+  high_kwargs: {ent_coef: 0.0207, gamma: 0.97}
+
+Tennis2D-v1:
+  n_timesteps: !!float 2e7
+  policy: MultiInputPolicy
+  subgoal_budget: 8
+  delta_t_cost: 0.0  # the paper's Tennis2D configuration has no Δt cost
+  learner_kwargs:
+    learning_rate: 5.68e-4
+    tau: 8.9e-5
+    batch_size: 1024
+    gradient_steps: 0.07
+    learning_starts: 20000  # not tuned
+    policy_kwargs: {net_arch: [64, 64, 64]}
+  low_kwargs: {ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
+  high_kwargs: {ent_coef: auto, target_entropy: -9.7, gamma: 0.97}
+
+UR5Reacher-v1:
+  n_timesteps: !!float 5e5
+  policy: MultiInputPolicy
+  subgoal_budget: 24
+  delta_t_cost: 4.347
+  learner_kwargs:
+    learning_rate: 4.97e-4
+    tau: 0.0273
+    batch_size: 1024
+    gradient_steps: 0.07
+    learning_starts: 5000  # not tuned
+    policy_kwargs: {net_arch: [64, 64, 64]}
+  low_kwargs: {ent_coef: 5.3e-4, gamma: 0.99}
+  high_kwargs: {ent_coef: auto, target_entropy: -13.2, gamma: 0.97}
+
+PendulumHAC-v1:
+  n_timesteps: !!float 1.5e5
+  policy: MultiInputPolicy
+  subgoal_budget: 22
+  delta_t_cost: 3.648
+  learner_kwargs:
+    learning_rate: 6.44e-3
+    tau: 0.0126
+    batch_size: 256
+    gradient_steps: 1.0
+    learning_starts: 5000  # not tuned
+    policy_kwargs: {net_arch: [32, 32]}
+  low_kwargs: {ent_coef: auto, target_entropy: -2.6, gamma: 0.99}
+  high_kwargs: {ent_coef: 2.525, gamma: 0.99}  # Pendulum's higher level discounts with 0.99
+
+AntFourRooms-v1:
+  n_timesteps: !!float 1.2e6
+  policy: MultiInputPolicy
+  subgoal_budget: 22
+  delta_t_min: 19.0
+  delta_t_cost: 1.211
+  learner_kwargs:  # not tuned: SPEC §5 has no AntFourRooms row
+    learning_rate: 3.0e-4
+    tau: 0.005
+    batch_size: 1024
+    gradient_steps: 0.1
+    learning_starts: 10000
+    policy_kwargs: {net_arch: [64, 64, 64]}
+  low_kwargs: {ent_coef: auto, gamma: 0.99}  # entropy: not tuned
+  high_kwargs: {ent_coef: auto, gamma: 0.97}  # entropy: not tuned
+
+# Return objective: the higher level is rewarded with the segment's env return ("summed" form) and its
+# hindsight goals are off (the task's goal never changes, and relabeled rewards assume -1 per step).
+BallInCup-v1:  # not tuned: SPEC §5 has no Ball-in-cup row
+  n_timesteps: !!float 3e5
+  policy: MultiInputPolicy
+  subgoal_budget: 20
+  high_reward: summed
+  subgoal_cost: 1.0
+  learner_kwargs:
+    learning_rate: 3.0e-4
+    tau: 0.005
+    batch_size: 256
+    gradient_steps: 0.5
+    learning_starts: 5000
+    policy_kwargs: {net_arch: [64, 64]}
+  low_kwargs: {ent_coef: auto, gamma: 0.99}
+  high_kwargs: {ent_coef: auto, gamma: 0.97, n_sampled_goal: 0}
+
+# Not from the paper: the project's small timing task (settings of sb3_hits_envs.momentum_gate.HITS_KWARGS,
+# solved within ~1e4 steps), no subgoal budget.
+MomentumGate-v1:
+  n_timesteps: 24000
+  policy: MultiInputPolicy
+  subgoal_budget: null
+  delta_t_max: 50.0
+  learner_kwargs:
+    buffer_size: 100000
+    batch_size: 256
+    learning_rate: 1.0e-3
+    gradient_steps: 0.5
+    policy_kwargs: {net_arch: [64, 64]}
+  low_kwargs: {gamma: 0.99}
+  high_kwargs: {gamma: 0.97}

@@ -1,0 +1,137 @@
+"""Run a saved model: episodes end at the subgoal budget; rendered frames show the lower level's current subgoal."""
+
+from __future__ import annotations
+
+import pathlib
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_hits.evaluation import _budget_used_up
+from sb3_hits.hac import HAC
+from sb3_hits.hits import HiTS
+from sb3_hits.zoo.hyperparams import PROJECT_ALGOS, ZooError
+
+
+@dataclass
+class Episode:
+    """What one episode gave."""
+
+    episode_return: float
+    length: int
+    success: bool
+    subgoals: int
+
+
+def load_model(algo: str, path: str | pathlib.Path, env: gym.Env, device: str = "auto") -> BaseAlgorithm:
+    """
+    Load a saved model with ``env`` attached (HAC's ``predict`` and SAC+HER's buffer need the env's reward).
+
+    :param algo: ``hits``, ``hac`` or ``sac``
+    :param path: the model's zip file
+    :param env: the env it will run in
+    :param device: PyTorch device
+    :return: the model
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ZooError(f"No saved model at {path}.")
+    # DummyVecEnv calls the lambda at once: the VecEnv wraps this very env object.
+    return PROJECT_ALGOS[algo].load(path, env=DummyVecEnv([lambda: env]), device=device)
+
+
+def _new_subgoal(model: BaseAlgorithm, state: tuple[np.ndarray, ...], previous: tuple | None) -> tuple | None:
+    """``(subgoal, delta_t)`` if ``predict`` just handed the lower level a new subgoal, else ``None``."""
+    if isinstance(model, HiTS):
+        emitted = previous is None or state[2][0] != previous[2][0]
+        # predict returns the time left after this step: the subgoal is due in that + 1 steps.
+        return (state[0][0], float(state[1][0]) + 1.0) if emitted else None
+    if isinstance(model, HAC):
+        # HAC resets level 0's action count when it gets a new subgoal; predict then counts this action.
+        return (state[0][0, 0], None) if state[1][0, 0] == 1 else None
+    return None
+
+
+def run_episodes(
+    model: BaseAlgorithm,
+    env: gym.Env,
+    n_episodes: int,
+    deterministic: bool = True,
+    seed: int | None = None,
+    frames: list[np.ndarray] | None = None,
+) -> list[Episode]:
+    """
+    Run episodes as the hierarchy is trained and evaluated: an episode ends when the env ends it or the subgoal
+    budget is used up. Envs that draw subgoals are told each new one (``env.unwrapped.show_subgoal``).
+
+    :param model: the model
+    :param env: a single env; rendered after every step if it has a render mode
+    :param n_episodes: number of episodes
+    :param deterministic: mean actions at every level
+    :param seed: seed of the first reset (then ``seed + i``)
+    :param frames: if given, rendered ``rgb_array`` frames are appended to it
+    :return: the episodes
+    """
+    shows_subgoals = callable(getattr(env.unwrapped, "show_subgoal", None))
+    subgoal_dim = getattr(getattr(env.unwrapped, "subgoal_spec", None), "subgoal_dim", None)
+    time_left_index = 1 if isinstance(model, HiTS) else -1
+    episodes = []
+    for index in range(n_episodes):
+        observation, _ = env.reset(seed=None if seed is None else seed + index)
+        state: Any = None
+        episode_return, length, success, subgoals = 0.0, 0, False, 0
+        if frames is not None:
+            frames.append(env.render())  # type: ignore[arg-type]
+        while True:
+            previous = state
+            action, state = model.predict(observation, state=state, deterministic=deterministic)
+            shown = _new_subgoal(model, state, previous) if state is not None else None
+            if shown is not None:
+                subgoals += 1
+                if shows_subgoals:
+                    # HAC+time's subgoal carries a desired time after the env's subgoal dimensions.
+                    env.unwrapped.show_subgoal(shown[0][:subgoal_dim], shown[1])  # type: ignore[attr-defined]
+            observation, reward, terminated, truncated, info = env.step(action)
+            episode_return += float(reward)
+            length += 1
+            success |= bool(info.get("is_success", reward == 0))
+            if frames is not None:
+                frames.append(env.render())  # type: ignore[arg-type]
+            elif env.render_mode == "human":
+                env.render()
+            budget_used = state is not None and _budget_used_up(model, state, time_left_index)  # type: ignore[arg-type]
+            if terminated or truncated or budget_used:
+                break
+        episodes.append(Episode(episode_return, length, success, subgoals))
+    return episodes
+
+
+def save_video(frames: list[np.ndarray], path: str | pathlib.Path, fps: int) -> pathlib.Path:
+    """
+    Write frames as an animated GIF (Pillow) or an MP4 (imageio with its ffmpeg plugin).
+
+    :param frames: RGB frames
+    :param path: ``.gif`` or ``.mp4`` file
+    :param fps: frames per second
+    :return: the path
+    """
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".gif":
+        from PIL import Image
+
+        images = [Image.fromarray(np.asarray(frame, dtype=np.uint8)) for frame in frames]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    elif path.suffix == ".mp4":
+        try:
+            import imageio.v2 as imageio
+        except ImportError as error:
+            raise ZooError("Writing .mp4 needs imageio and imageio-ffmpeg; write a .gif instead.") from error
+        imageio.mimsave(path, [np.asarray(frame, dtype=np.uint8) for frame in frames], fps=fps)
+    else:
+        raise ZooError(f"Unknown video format {path.suffix!r}: use .gif or .mp4.")
+    return path
