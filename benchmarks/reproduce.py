@@ -95,7 +95,11 @@ def evaluate(model: Any, env_id: str, n_episodes: int) -> tuple[float, float]:
 
     env = gym.make(env_id)
     if isinstance(model, HierarchicalAlgorithm):
-        result = evaluate_hierarchy(model, env, n_episodes, deterministic=True, seed=100_000)
+        # Drawbridge's return is -(steps to the goal), -T on failure: an episode the budget ends counts -T.
+        failure_return = -float(env.spec.max_episode_steps) if env_id == "Drawbridge-v1" else None
+        result = evaluate_hierarchy(
+            model, env, n_episodes, deterministic=True, seed=100_000, failure_return=failure_return
+        )
         return result["success_rate"], result["mean_return"]
     successes, returns = [], []
     for episode in range(n_episodes):

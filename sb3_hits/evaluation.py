@@ -32,6 +32,7 @@ def evaluate_hierarchy(
     n_eval_episodes: int = 10,
     deterministic: bool = True,
     seed: int | None = None,
+    failure_return: float | None = None,
 ) -> dict[str, Any]:
     """
     Run episodes with ``model.predict`` and end each one when the env ends it or the subgoal budget is used up.
@@ -41,6 +42,8 @@ def evaluate_hierarchy(
     :param n_eval_episodes: number of episodes
     :param deterministic: mean actions at every level (the paper's evaluation)
     :param seed: seed of the first episode's reset (then ``seed + i``)
+    :param failure_return: return counted for an episode without success (e.g. ``-T`` for envs that give −1 per
+        step, where an episode cut short by the budget would otherwise look better than one that ran to T)
     :return: ``{"success_rate", "mean_return", "returns", "lengths", "successes"}``
     """
     returns, lengths, successes = [], [], []
@@ -59,6 +62,8 @@ def evaluate_hierarchy(
             success |= bool(info.get("is_success", reward == 0))
             if terminated or truncated:
                 break
+        if failure_return is not None and not success:
+            episode_return = failure_return
         returns.append(episode_return)
         lengths.append(length)
         successes.append(success)

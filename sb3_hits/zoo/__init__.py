@@ -13,9 +13,7 @@ try:
     import optuna  # noqa: F401
     import rl_zoo3  # noqa: F401
 except ImportError as error:  # pragma: no cover - depends on the installation
-    raise ImportError(
-        f"sb3_hits.zoo needs rl_zoo3 and optuna ({error}): pip install 'sb3-hits[zoo]'"
-    ) from error
+    raise ImportError(f"sb3_hits.zoo needs rl_zoo3 and optuna ({error}): pip install 'sb3-hits[zoo]'") from error
 
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from rl_zoo3.utils import ALGOS

@@ -152,7 +152,12 @@ class HierarchyExperimentManager(ExperimentManager):
     def _trial_model(self, hyperparams: dict[str, Any], seed: int) -> BaseAlgorithm:
         env = self.create_envs(self.n_envs, no_log=True)
         return ALGOS[self.algo](
-            env=env, tensorboard_log=None, seed=seed, verbose=max(self.verbose - 1, 0), device=self.device, **hyperparams
+            env=env,
+            tensorboard_log=None,
+            seed=seed,
+            verbose=max(self.verbose - 1, 0),
+            device=self.device,
+            **hyperparams,
         )
 
     def sampler_args(self) -> dict[str, Any]:

@@ -240,7 +240,9 @@ def _check_keys(hyperparams: dict[str, Any], accepted: set[str], where: str) -> 
     for key in hyperparams:
         if key not in accepted:
             valid = sorted(accepted - {"policy"} - set(COMMAND_LINE_KEYS))
-            raise ZooError(f"Unknown hyperparameter {key!r} for {where}{closest(key, valid)}. Valid: {', '.join(valid)}.")
+            raise ZooError(
+                f"Unknown hyperparameter {key!r} for {where}{closest(key, valid)}. Valid: {', '.join(valid)}."
+            )
 
 
 def resolve_classes(algo: str, hyperparams: dict[str, Any]) -> dict[str, Any]:
