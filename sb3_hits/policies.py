@@ -16,7 +16,7 @@ class LogSigmoidCriticMixin:
     Levels whose rewards are never positive (HiTS's higher level, every HAC level) cannot have positive
     Q-values; the squashing encodes that bound without capping how negative bootstrapped values may get.
     Mix it in front of an SB3 off-policy policy class whose critic keeps its heads in ``q_networks``
-    (SAC, TD3, DDPG, TQC, CrossQ).
+    (SAC, TD3, DDPG, TQC).
     """
 
     def make_critic(self, *args: Any, **kwargs: Any) -> nn.Module:
@@ -56,7 +56,9 @@ def negative_critic_policy(policy_class: type[BasePolicy]) -> type[BasePolicy]:
     if issubclass(policy_class, LogSigmoidCriticMixin):
         return policy_class
     if policy_class not in _NEGATIVE_CRITIC_CLASSES:
-        name = f"NegativeCritic{policy_class.__name__}"
+        # e.g. NegativeCriticSACMultiInputPolicy: the algorithm's package keeps names of different bases apart.
+        package = policy_class.__module__.split(".")[-2].upper() if "." in policy_class.__module__ else ""
+        name = f"NegativeCritic{package}{policy_class.__name__}"
         _NEGATIVE_CRITIC_CLASSES[policy_class] = type(
             name, (LogSigmoidCriticMixin, policy_class), {"__module__": __name__, "__qualname__": name}
         )

@@ -4,7 +4,8 @@ import pytest
 from dynamic_goal_env import GateEnv, make_gate_env
 from gymnasium import spaces
 from helpers import force_actions, make_static_hits, start_rollout, step
-from stable_baselines3 import TD3
+from sb3_contrib import TQC
+from stable_baselines3 import DDPG, SAC, TD3
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -252,17 +253,19 @@ def test_tensorboard_logs_levels_with_prefixes(tmp_path):
     } <= tags
 
 
-def test_other_learner_classes_per_level():
+@pytest.mark.parametrize("high_class, low_class", [(TD3, SAC), (DDPG, TQC)])
+def test_other_learner_classes_per_level(high_class, low_class):
     model = HiTS(
         "MultiInputPolicy",
         make_gate_env(),
         subgoal_budget=2,
-        high_class=TD3,
+        high_class=high_class,
+        low_class=low_class,
         seed=0,
         learner_kwargs=dict(buffer_size=2000, batch_size=16, policy_kwargs=dict(net_arch=[8])),
     )
     model.learn(200)
-    assert isinstance(model.high, TD3)
+    assert isinstance(model.high, high_class) and isinstance(model.low, low_class)
     critic_output = model.high.critic.q_networks[0][-1]
     assert isinstance(critic_output, __import__("torch").nn.LogSigmoid)
 

@@ -42,7 +42,8 @@ class HierarchyExperimentManager(ExperimentManager):
     """
     rl-zoo's experiment manager with what the project's algorithms need; other algorithms behave as in rl-zoo.
 
-    * entries are checked and per-level keys folded into the levels (:func:`~sb3_hits.zoo.hyperparams.prepare_hyperparams`);
+    * entries are checked and per-level keys moved into the levels
+      (:func:`~sb3_hits.zoo.hyperparams.prepare_hyperparams`);
     * hierarchies are evaluated with episodes ending at the subgoal budget (:class:`HierarchyEvalCallback`);
     * tuning trains ``n_seeds`` seeds per trial side by side, reports their mean metric after every evaluation
       (for pruning) and returns its mean over ``objective_range``; studies live in any Optuna storage.
@@ -136,7 +137,7 @@ class HierarchyExperimentManager(ExperimentManager):
         """Env steps after which a trial is evaluated (``n_evaluations`` evenly spaced ones)."""
         n_evaluations = max(1, int(self.n_evaluations or 1))
         steps = np.linspace(self.n_timesteps / n_evaluations, self.n_timesteps, n_evaluations)
-        return sorted({int(round(step)) for step in steps})
+        return sorted({round(float(step)) for step in steps})
 
     def objective_steps(self) -> list[int]:
         """The evaluation steps inside the objective's step range."""
