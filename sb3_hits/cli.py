@@ -197,6 +197,7 @@ def _manager_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "device": args.device,
         "config": _conf_file(args),
         "show_progress": args.progress,
+        "log_interval": -1,  # the algorithm's default (rl-zoo's constructor default, 0, breaks SB3's SAC)
     }
 
 

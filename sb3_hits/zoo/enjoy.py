@@ -11,7 +11,8 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_hits.evaluation import _budget_used_up
+from sb3_hits.common import HierarchicalAlgorithm
+from sb3_hits.evaluation import _beyond_budget
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 from sb3_hits.zoo.hyperparams import PROJECT_ALGOS, ZooError
@@ -78,7 +79,7 @@ def run_episodes(
     """
     shows_subgoals = callable(getattr(env.unwrapped, "show_subgoal", None))
     subgoal_dim = getattr(getattr(env.unwrapped, "subgoal_spec", None), "subgoal_dim", None)
-    time_left_index = 1 if isinstance(model, HiTS) else -1
+    hierarchical = isinstance(model, HierarchicalAlgorithm)
     episodes = []
     for index in range(n_episodes):
         observation, _ = env.reset(seed=None if seed is None else seed + index)
@@ -89,7 +90,9 @@ def run_episodes(
         while True:
             previous = state
             action, state = model.predict(observation, state=state, deterministic=deterministic)
-            shown = _new_subgoal(model, state, previous) if state is not None else None
+            if hierarchical and _beyond_budget(model, state):  # type: ignore[arg-type]
+                break  # training would have ended the episode before this step
+            shown = _new_subgoal(model, state, previous) if hierarchical else None
             if shown is not None:
                 subgoals += 1
                 if shows_subgoals:
@@ -103,8 +106,7 @@ def run_episodes(
                 frames.append(env.render())  # type: ignore[arg-type]
             elif env.render_mode == "human":
                 env.render()
-            budget_used = state is not None and _budget_used_up(model, state, time_left_index)  # type: ignore[arg-type]
-            if terminated or truncated or budget_used:
+            if terminated or truncated:
                 break
         episodes.append(Episode(episode_return, length, success, subgoals))
     return episodes

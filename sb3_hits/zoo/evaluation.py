@@ -18,6 +18,9 @@ from sb3_hits.evaluation import evaluate_hierarchy
 
 # The paper's objective is the return on these envs, the success rate on the others.
 RETURN_OBJECTIVE_ENVS = ("Drawbridge-v1", "BallInCup-v1")
+# Envs whose return is -(steps to the goal): an episode that the subgoal budget ends early fails, and counts -T
+# (else a short failed episode would look better than one that ran to the time limit).
+STEP_COST_ENVS = ("Drawbridge-v1",)
 
 
 def default_metric(env_id: str) -> str:
@@ -25,8 +28,20 @@ def default_metric(env_id: str) -> str:
     return "return" if env_id in RETURN_OBJECTIVE_ENVS else "success"
 
 
+def failure_return(env_id: str) -> float | None:
+    """The return an unsuccessful evaluation episode counts (``-T`` on Drawbridge), ``None`` for its own."""
+    if env_id not in STEP_COST_ENVS:
+        return None
+    max_steps = gym.spec(env_id).max_episode_steps
+    return None if max_steps is None else -float(max_steps)
+
+
 def evaluate_model(
-    model: BaseAlgorithm, env: VecEnv | gym.Env, n_eval_episodes: int, deterministic: bool = True
+    model: BaseAlgorithm,
+    env: VecEnv | gym.Env,
+    n_eval_episodes: int,
+    deterministic: bool = True,
+    failure_return: float | None = None,
 ) -> dict[str, Any]:
     """
     Run evaluation episodes. Hierarchies use :func:`sb3_hits.evaluation.evaluate_hierarchy` on each env of a
@@ -36,6 +51,7 @@ def evaluate_model(
     :param env: a VecEnv or a single env
     :param n_eval_episodes: episodes in total
     :param deterministic: deterministic actions
+    :param failure_return: return counted for an unsuccessful hierarchy episode (see :func:`failure_return`)
     :return: ``{"success_rate", "mean_return", "returns", "lengths", "successes"}``
     """
     if isinstance(model, HierarchicalAlgorithm):
@@ -49,7 +65,9 @@ def evaluate_model(
                 n_episodes = (n_eval_episodes + len(single_envs) - 1 - index) // len(single_envs)
                 if n_episodes == 0:
                     continue
-                result = evaluate_hierarchy(model, single_env, n_episodes, deterministic=deterministic)
+                result = evaluate_hierarchy(
+                    model, single_env, n_episodes, deterministic=deterministic, failure_return=failure_return
+                )
                 returns += result["returns"]
                 lengths += result["lengths"]
                 successes += result["successes"]
@@ -90,12 +108,22 @@ class HierarchyEvalCallback(EvalCallback):
     """
     SB3's ``EvalCallback`` (same files, logs and best-model saving) evaluating with :func:`evaluate_model`, so
     that a hierarchy's evaluation episodes end at its subgoal budget, as its training episodes do.
+
+    :param args: ``EvalCallback``'s arguments
+    :param failure_return: return counted for an unsuccessful episode (see :func:`failure_return`)
+    :param kwargs: ``EvalCallback``'s keyword arguments
     """
+
+    def __init__(self, *args: Any, failure_return: float | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.failure_return = failure_return
 
     def _on_step(self) -> bool:
         if self.eval_freq <= 0 or self.n_calls % self.eval_freq != 0:
             return True
-        result = evaluate_model(self.model, self.eval_env, self.n_eval_episodes, self.deterministic)
+        result = evaluate_model(
+            self.model, self.eval_env, self.n_eval_episodes, self.deterministic, failure_return=self.failure_return
+        )
         self._is_success_buffer = list(result["successes"])
         return self._record(result["returns"], result["lengths"])
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import sys
 import time
+import warnings
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_hits.zoo.evaluation import HierarchyEvalCallback, default_metric, evaluate_model
+from sb3_hits.zoo.evaluation import HierarchyEvalCallback, default_metric, evaluate_model, failure_return
 from sb3_hits.zoo.hyperparams import (
     HIERARCHICAL_ALGOS,
     PROJECT_ALGOS,
@@ -98,7 +99,15 @@ class HierarchyExperimentManager(ExperimentManager):
         saved = OrderedDict((key, prepared[key]) for key in sorted(prepared))
         return resolve_classes(self.algo, prepared), saved
 
-    # ------------------------------------------------------------------ callbacks
+    # ------------------------------------------------------------------ folders and callbacks
+    def create_log_folder(self) -> None:
+        # A tuning worker writes no run: an empty run folder would become the "latest run" of `enjoy`.
+        if not self.optimize_hyperparameters:
+            super().create_log_folder()
+
+    def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
+        return super().create_envs(n_envs, eval_env=eval_env, no_log=no_log or self.optimize_hyperparameters)
+
     def create_callbacks(self) -> None:
         if self.algo not in HIERARCHICAL_ALGOS:
             super().create_callbacks()
@@ -119,6 +128,7 @@ class HierarchyExperimentManager(ExperimentManager):
                     eval_freq=self.eval_freq,
                     deterministic=self.deterministic_eval,
                     verbose=self.verbose,
+                    failure_return=failure_return(self.env_name.gym_id),
                 )
             )
 
@@ -126,9 +136,11 @@ class HierarchyExperimentManager(ExperimentManager):
     def _create_sampler(self, sampler_method: str) -> BaseSampler:
         # Grouped multivariate TPE copes with the conditional entropy parameters (fixed value or target).
         if sampler_method == "tpe":
-            return TPESampler(
-                n_startup_trials=self.n_startup_trials, seed=self.sampler_seed, multivariate=True, group=True
-            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return TPESampler(
+                    n_startup_trials=self.n_startup_trials, seed=self.sampler_seed, multivariate=True, group=True
+                )
         if sampler_method == "random":
             return RandomSampler(seed=self.sampler_seed)
         return super()._create_sampler(sampler_method)
@@ -208,15 +220,18 @@ class HierarchyExperimentManager(ExperimentManager):
                 assert model.env is not None
                 model.env.close()
             eval_env.close()
-        value = float(np.mean([score for step, score in curve if step in in_range]))
-        if self.verbose > 0:
-            print(f"Trial {trial.number}: {self.metric} {value:.3f} over steps {sorted(in_range)} ({seeds=})")
-        return value
+        return float(np.mean([score for step, score in curve if step in in_range]))
 
     def _train_and_evaluate(self, model: BaseAlgorithm, step: int, eval_env: VecEnv) -> float:
         if step > model.num_timesteps:
             model.learn(step - model.num_timesteps, reset_num_timesteps=False)
-        result = evaluate_model(model, eval_env, self.n_eval_episodes, self.deterministic_eval)
+        result = evaluate_model(
+            model,
+            eval_env,
+            self.n_eval_episodes,
+            self.deterministic_eval,
+            failure_return=failure_return(self.env_name.gym_id),
+        )
         return result["success_rate"] if self.metric == "success" else result["mean_return"]
 
     def default_storage(self) -> str:
