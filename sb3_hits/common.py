@@ -19,6 +19,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
@@ -400,7 +401,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """
         learner = self.levels[level]
         n_actions = len(next(iter(observation.values())))
-        action_dim = int(np.prod(learner.action_space.shape))
+        action_dim = get_action_dim(learner.action_space)
         deterministic_mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (n_actions,))
         if explore and self.num_timesteps < learner._hierarchy_learning_starts:  # type: ignore[attr-defined]
             return self._rng.uniform(-1.0, 1.0, size=(n_actions, action_dim)).astype(np.float32)

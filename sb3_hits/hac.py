@@ -191,6 +191,7 @@ class HAC(HierarchicalAlgorithm):
         if level == self.n_levels - 1:
             return self.observation_space
         flat = self.observation_space["observation"]
+        assert isinstance(flat, spaces.Box)
         low_obs = self.subgoal_spec.low_observation(np.zeros(flat.shape, dtype=np.float32))
         goal_space = spaces.Box(-np.inf, np.inf, shape=(self.subgoal_spec.subgoal_dim,), dtype=np.float32)
         return spaces.Dict(
@@ -250,7 +251,7 @@ class HAC(HierarchicalAlgorithm):
         top = np.isclose(
             self.compute_env_reward(observation["achieved_goal"], observation["desired_goal"]).reshape(-1), 0.0
         )
-        return np.concatenate([below, top[:, None]], axis=1)
+        return np.concatenate([np.asarray(below), top[:, None]], axis=1)
 
     def _horizon(self, level: int) -> float:
         """Actions a level may take under one goal (the top: the subgoal budget)."""
@@ -299,7 +300,7 @@ class HAC(HierarchicalAlgorithm):
         """A level acts greedily while any subgoal above it (including its own goal) is being tested."""
         if not isinstance(rollout, _HACRollout) or level >= rollout.testing.shape[1]:
             return np.zeros(len(env_indices), dtype=bool)
-        return rollout.testing[env_indices, level:].any(axis=1)
+        return np.asarray(rollout.testing[env_indices, level:].any(axis=1))
 
     def _rollout_step(self) -> int:
         assert self.env is not None and self.subgoal_spec is not None
@@ -312,6 +313,7 @@ class HAC(HierarchicalAlgorithm):
         deterministic = self._deterministic_mask(rollout, all_envs, 0)
         scaled = self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
         new_obs, rewards, dones, infos = self.env.step(self._env_actions(scaled))
+        assert isinstance(new_obs, dict)
         next_obs = self._terminal_observations(new_obs, dones, infos)
         next_low_obs = self.level_observation(0, next_obs, rollout.goals[:, 0])
         achieved = self._goals_achieved(next_obs, rollout.goals)
@@ -320,7 +322,7 @@ class HAC(HierarchicalAlgorithm):
         rollout.episode_success |= achieved[:, -1]
 
         episodes_ended = 0
-        for env_index in all_envs:
+        for env_index in map(int, all_envs):
             single_next = {key: value[env_index] for key, value in next_obs.items()}
             transition = (
                 {key: value[env_index] for key, value in low_obs.items()},
@@ -467,7 +469,7 @@ class HAC(HierarchicalAlgorithm):
         if not isinstance(observation, dict):
             raise ValueError("HAC expects the env's Dict observation (observation, achieved_goal, desired_goal).")
         assert self.subgoal_spec is not None
-        vectorized = is_vectorized_observation(observation, self.observation_space)
+        vectorized = is_vectorized_observation(observation, self.observation_space)  # type: ignore[arg-type]
         batch = {key: np.asarray(value, dtype=np.float32) for key, value in observation.items()}
         if not vectorized:
             batch = {key: value[None] for key, value in batch.items()}

@@ -355,6 +355,7 @@ class HiTS(HierarchicalAlgorithm):
         deterministic = rollout.testing & self.deterministic_testing
         scaled_actions = self._level_actions(0, low_observation, deterministic=deterministic, explore=True)
         new_obs, rewards, dones, infos = self.env.step(self._env_actions(scaled_actions))
+        assert isinstance(new_obs, dict)
         next_obs = self._terminal_observations(new_obs, dones, infos)
 
         time_left_next = rollout.time_left - 1.0

@@ -181,6 +181,7 @@ class SubgoalSpec:
         check_goal_observation_space(observation_space)
         assert isinstance(observation_space, spaces.Dict)
         flat_space = observation_space["observation"]
+        assert isinstance(flat_space, spaces.Box)
         obs_dim = int(np.prod(flat_space.shape))
         for name, index_array in (("indices", self.indices), ("low_observation_indices", self.low_observation_indices)):
             if index_array is not None and (index_array.min() < -obs_dim or index_array.max() >= obs_dim):

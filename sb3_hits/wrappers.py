@@ -28,6 +28,7 @@ def timed_goal_observation_space(spec: SubgoalSpec, observation_space: spaces.Di
     :return: the Dict space
     """
     flat_space = observation_space["observation"]
+    assert isinstance(flat_space, spaces.Box)
     sample = spec.low_observation(np.zeros(flat_space.shape, dtype=np.float32))
     low_bounds = spec.low_observation(flat_space.low.astype(np.float32))
     high_bounds = spec.low_observation(flat_space.high.astype(np.float32))
@@ -108,6 +109,7 @@ class TimedGoalWrapper(gym.Wrapper):
         self.subgoal_spec.check_observation_space(env.observation_space)
         self.delta_t_max = float(delta_t_max)
         self.subgoal_sampler = subgoal_sampler
+        assert isinstance(env.observation_space, spaces.Dict)
         self.observation_space = timed_goal_observation_space(self.subgoal_spec, env.observation_space, delta_t_max)
         self._env_observation: dict[str, np.ndarray] | None = None
         self._env_episode_over = True

@@ -91,10 +91,13 @@ class HierarchyExperimentManager(ExperimentManager):
     def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
         if not self.project_algo:
             return super().read_hyperparameters()
+        source = self.config
         if self.config.endswith((".yml", ".yaml")):
-            read_entry(self.config, self.env_name.gym_id)  # clear errors before rl-zoo's
+            # The file alone first: a mistake is then reported where it is, before rl-zoo's own errors.
+            prepare_hyperparams(self.algo, read_entry(self.config, self.env_name.gym_id), source=self.config)
+            source = "the -params overrides" if self.custom_hyperparams else self.config
         hyperparams, _ = super().read_hyperparameters()
-        prepared = prepare_hyperparams(self.algo, hyperparams, source=self.config)
+        prepared = prepare_hyperparams(self.algo, hyperparams, source=source)
         self._entry = copy.deepcopy(prepared)
         saved = OrderedDict((key, prepared[key]) for key in sorted(prepared))
         return resolve_classes(self.algo, prepared), saved

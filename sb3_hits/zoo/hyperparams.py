@@ -71,8 +71,8 @@ def closest(name: str, candidates: Iterable[str]) -> str:
 
 
 def constructor_keys(cls: type) -> set[str]:
-    """Keyword arguments of a class's constructor."""
-    return set(inspect.signature(cls.__init__).parameters) - {"self", "args", "kwargs"}
+    """Keyword arguments of a class's constructor (without SB3's private ``_init_setup_model``)."""
+    return set(inspect.signature(cls.__init__).parameters) - {"self", "args", "kwargs", "_init_setup_model"}
 
 
 def level_keys(cls: type) -> set[str]:
@@ -218,7 +218,7 @@ def prepare_hyperparams(algo: str, hyperparams: dict[str, Any], source: str = "t
             value = result.pop(key)
             for level in levels:
                 level[key] = copy.deepcopy(value)
-    _check_keys(result, algo_keys | ZOO_KEYS, f"{algo} in {source}")
+    _check_keys(result, algo_keys | ZOO_KEYS, f"{algo} in {source}", also_suggest=shared_keys)
     if result.get("learner_kwargs"):
         result["learner_kwargs"] = dict(result["learner_kwargs"])
         _check_level(result["learner_kwargs"], shared_keys, f"learner_kwargs of {algo} in {source}")
@@ -235,13 +235,24 @@ def _check_level(level: dict[str, Any], accepted: set[str], where: str) -> None:
         level["policy_kwargs"] = _evaluate_dict_string(level["policy_kwargs"])
 
 
-def _check_keys(hyperparams: dict[str, Any], accepted: set[str], where: str) -> None:
-    """Raise a :class:`ZooError` naming the first unknown key, its closest valid key and all valid keys."""
+def _check_keys(hyperparams: dict[str, Any], accepted: set[str], where: str, also_suggest: Iterable[str] = ()) -> None:
+    """
+    Raise a :class:`ZooError` naming the first unknown key, its closest valid key and all valid keys.
+
+    :param hyperparams: the keys to check
+    :param accepted: the valid keys
+    :param where: what is checked, for the message
+    :param also_suggest: further keys that may be what was meant (levels' keys, valid without a level too)
+    """
     for key in hyperparams:
         if key not in accepted:
             valid = sorted(accepted - {"policy"} - set(COMMAND_LINE_KEYS))
+            level_text = ""
+            if also_suggest:
+                level_text = f" Learner keys, for every level or one (high.tau): {', '.join(sorted(also_suggest))}."
             raise ZooError(
-                f"Unknown hyperparameter {key!r} for {where}{closest(key, valid)}. Valid: {', '.join(valid)}."
+                f"Unknown hyperparameter {key!r} for {where}{closest(key, [*valid, *also_suggest])}. "
+                f"Valid: {', '.join(valid)}.{level_text}"
             )
 
 
