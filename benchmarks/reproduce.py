@@ -81,8 +81,17 @@ def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any]) -> A
     if algo in ("hac", "hac_time"):
         return HAC("MultiInputPolicy", env_id, seed=seed, **settings)
     if algo == "sac":
-        settings = {"replay_buffer_class": HerReplayBuffer, **settings}
-        return SAC("MultiInputPolicy", env_id, seed=seed, **settings)
+        import gymnasium as gym
+        from stable_baselines3.sac.policies import MultiInputPolicy
+
+        from sb3_hits.policies import negative_critic_policy
+
+        # SB3's HER buffer cannot sample before the first episode ends.
+        episode_length = gym.spec(env_id).max_episode_steps or 0
+        settings = {**settings, "learning_starts": max(settings.get("learning_starts", 100), episode_length)}
+        # The baseline's rewards are <= 0 too: the same log-sigmoid critic as the hierarchies (SPEC §1.4).
+        policy = negative_critic_policy(MultiInputPolicy)
+        return SAC(policy, env_id, seed=seed, replay_buffer_class=HerReplayBuffer, **settings)
     raise ValueError(f"Unknown algo {algo!r}: use hits, hac, hac_time or sac.")
 
 

@@ -283,7 +283,7 @@ def _model_path(args: argparse.Namespace) -> tuple[pathlib.Path, dict[str, Any]]
     except (AssertionError, ValueError) as error:
         raise CliError(f"No saved {args.algo} model for {args.env} under {args.log_folder}: {error}") from error
     saved_args = pathlib.Path(log_path) / args.env / "args.yml"
-    env_kwargs = {}
+    env_kwargs: dict[str, Any] = {}
     if saved_args.is_file():
         env_kwargs = yaml.load(saved_args.read_text(), Loader=yaml.UnsafeLoader).get("env_kwargs") or {}
     return pathlib.Path(model_path), env_kwargs

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import os
+import socket
 import sys
 import time
 import warnings
@@ -20,8 +22,10 @@ from rl_zoo3.callbacks import SaveVecNormalizeCallback
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.utils import ALGOS
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_hits.common import HierarchicalAlgorithm
 from sb3_hits.zoo.evaluation import HierarchyEvalCallback, default_metric, evaluate_model, failure_return
 from sb3_hits.zoo.hyperparams import (
     HIERARCHICAL_ALGOS,
@@ -183,7 +187,8 @@ class HierarchyExperimentManager(ExperimentManager):
             if self.algo in HIERARCHICAL_ALGOS:
                 # A probe model tells the levels' action sizes (HiTS's higher level: subgoal + Δt).
                 probe = self._trial_model(cap_buffer_sizes(self.algo, copy.deepcopy(self._hyperparams), 100), seed=0)
-                extra["level_action_dims"] = [int(np.prod(level.action_space.shape)) for level in probe.levels]
+                assert isinstance(probe, HierarchicalAlgorithm)
+                extra["level_action_dims"] = [get_action_dim(level.action_space) for level in probe.levels]
                 assert probe.env is not None
                 probe.env.close()
             self._sampler_extra = extra
@@ -218,6 +223,7 @@ class HierarchyExperimentManager(ExperimentManager):
         finally:
             trial.set_user_attr("curve", curve)
             trial.set_user_attr("seeds", seeds)
+            trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
             trial.set_user_attr("minutes", round((time.time() - start) / 60, 2))
             for model in models:
                 assert model.env is not None
@@ -250,26 +256,15 @@ class HierarchyExperimentManager(ExperimentManager):
 
         :return: the study
         """
+        if self.n_trials > 0:
+            self.objective_steps()  # a step range without evaluations fails here, before any trial
         storage_name = self.storage or self.default_storage()
-        storage = open_storage(storage_name, must_exist=self.n_trials == 0)
-        study_name = self.study_name or f"{self.algo}-{self.env_name}"
-        if self.n_trials == 0:
-            study = load_existing_study(storage, study_name, storage_name)
-        else:
-            study = optuna.create_study(
-                storage=storage,
-                study_name=study_name,
-                sampler=self._create_sampler(self.sampler),
-                pruner=self._create_pruner(self.pruner),
-                direction="maximize",
-                load_if_exists=True,
-            )
-            if "command" not in study.user_attrs:
-                study.set_user_attr("command", " ".join(sys.orig_argv))
+        study = self._open_study(storage_name)
+        if self.n_trials > 0:
             if self.verbose > 0:
                 print(
-                    f"Study {study_name!r} in {storage_name}: {self.n_trials} trial(s) x {self.n_seeds} seed(s) x "
-                    f"{self.n_timesteps} steps, {self.metric} averaged over steps {self.objective_steps()}"
+                    f"Study {study.study_name!r} in {storage_name}: {self.n_trials} trial(s) x {self.n_seeds} "
+                    f"seed(s) x {self.n_timesteps} steps, {self.metric} averaged over steps {self.objective_steps()}"
                 )
             callbacks = []
             if self.max_total_trials is not None:
@@ -284,6 +279,24 @@ class HierarchyExperimentManager(ExperimentManager):
                 show_progress_bar=self.show_progress,
             )
         self.report(study, storage_name)
+        return study
+
+    def _open_study(self, storage_name: str) -> optuna.Study:
+        """The study to work on: created by the first worker, joined by the others; it must exist to report."""
+        storage = open_storage(storage_name, must_exist=self.n_trials == 0)
+        study_name = self.study_name or f"{self.algo}-{self.env_name}"
+        if self.n_trials == 0:
+            return load_existing_study(storage, study_name, storage_name)
+        study = optuna.create_study(
+            storage=storage,
+            study_name=study_name,
+            sampler=self._create_sampler(self.sampler),
+            pruner=self._create_pruner(self.pruner),
+            direction="maximize",
+            load_if_exists=True,
+        )
+        if "command" not in study.user_attrs:
+            study.set_user_attr("command", " ".join(sys.orig_argv))
         return study
 
     def best_entry(self, study: optuna.Study) -> dict[str, Any]:

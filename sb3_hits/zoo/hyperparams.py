@@ -72,7 +72,7 @@ def closest(name: str, candidates: Iterable[str]) -> str:
 
 def constructor_keys(cls: type) -> set[str]:
     """Keyword arguments of a class's constructor (without SB3's private ``_init_setup_model``)."""
-    return set(inspect.signature(cls.__init__).parameters) - {"self", "args", "kwargs", "_init_setup_model"}
+    return set(inspect.signature(cls).parameters) - {"args", "kwargs", "_init_setup_model"}
 
 
 def level_keys(cls: type) -> set[str]:

@@ -108,7 +108,10 @@ def plot_learning_curves(
                 continue
             curves.append(curve)
             axis.plot(curve.steps, curve.mean, marker="o", markersize=3, label=f"{algo} ({len(curve.values)} runs)")
-            axis.fill_between(curve.steps, curve.mean - curve.std, curve.mean + curve.std, alpha=0.2)
+            low, high = curve.mean - curve.std, curve.mean + curve.std
+            if env_metric == "success":  # a rate stays in [0, 1]
+                low, high = np.clip(low, 0.0, 1.0), np.clip(high, 0.0, 1.0)
+            axis.fill_between(curve.steps, low, high, alpha=0.2)
         ylabel = "success rate" if env_metric == "success" else "return"
         axis.set(title=env_id, xlabel="env steps", ylabel=f"{ylabel} (deterministic)")
         axis.grid(alpha=0.3)

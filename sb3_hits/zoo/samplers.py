@@ -94,16 +94,16 @@ def sample_sac_her_params(trial: optuna.Trial, n_actions: int, n_envs: int, addi
     return convert_level_params(trial.params)
 
 
-def convert_level_params(params: dict[str, Any]) -> dict[str, Any]:
+def convert_level_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     """
     Hyperparameters from sampled values: ``high_ent_mode: auto`` with ``high_target_entropy: -9`` becomes
     ``high.ent_coef: "auto"`` and ``high.target_entropy: -9``; hierarchy parameters stay as they are.
 
-    :param params: a trial's ``params``
+    :param sampled_params: a trial's ``params``
     :return: hyperparameters (level keys dotted)
     """
     hyperparams: dict[str, Any] = {}
-    for name, value in params.items():
+    for name, value in sampled_params.items():
         if name in HIERARCHY_PARAMS:
             hyperparams[name] = value
             continue
