@@ -31,7 +31,7 @@ from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
 SelfHierarchical = TypeVar("SelfHierarchical", bound="HierarchicalAlgorithm")
 
 # Keys of a level's kwargs that the hierarchy consumes instead of passing them to the learner.
-_HIERARCHY_LEVEL_KEYS = ("gradient_steps", "learning_starts", "n_sampled_goal", "goal_selection_strategy")
+HIERARCHY_LEVEL_KEYS = ("gradient_steps", "learning_starts", "n_sampled_goal", "goal_selection_strategy")
 
 DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
     "learning_rate": 3e-4,
@@ -186,6 +186,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self.max_episode_steps = max_episode_steps
         self.subgoal_spec = subgoal_spec
         self.hindsight_goal_filter = hindsight_goal_filter
+        self.return_objective = False  # the env maximises a return instead of reaching a goal (Ball in cup)
         self._level_states: list[dict[str, Any]] | None = None
         self._rollout: Any = None
         if self.env is not None:
@@ -196,6 +197,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             if self.max_episode_steps is None:
                 self.max_episode_steps = episode_length_from_env(self.env)
             self._check_compute_reward(self.env)
+            self.return_objective = bool(
+                self.env.has_attr("return_objective") and self.env.get_attr("return_objective", indices=[0])[0]
+            )
             if self.hindsight_goal_filter is None and self.env.has_attr("hindsight_goal_filter"):
                 self.hindsight_goal_filter = self.env.get_attr("hindsight_goal_filter", indices=[0])[0]
 
@@ -224,7 +228,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         merged.update(self.level_kwargs[level])
         # SB3 writes into policy_kwargs: never hand it a dict shared with other levels or the defaults.
         merged = copy.deepcopy(merged)
-        hierarchy = {key: merged.pop(key) for key in _HIERARCHY_LEVEL_KEYS if key in merged}
+        hierarchy = {key: merged.pop(key) for key in HIERARCHY_LEVEL_KEYS if key in merged}
         return merged, hierarchy
 
     def _default_level_kwargs(self, level: int) -> dict[str, Any]:
@@ -265,7 +269,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             raise TypeError(
                 f"Invalid keyword argument for level {level} ({learner_class.__name__}): {error}. Check "
                 "`learner_kwargs` / `level_kwargs` (hierarchy keys are "
-                f"{', '.join(_HIERARCHY_LEVEL_KEYS)})."
+                f"{', '.join(HIERARCHY_LEVEL_KEYS)})."
             ) from error
         learner._hierarchy_gradient_steps = float(hierarchy.get("gradient_steps", 1.0))  # type: ignore[attr-defined]
         learner._hierarchy_learning_starts = int(hierarchy.get("learning_starts", 0))  # type: ignore[attr-defined]

@@ -10,7 +10,7 @@ import numpy as np
 from sb3_hits.common import HierarchicalAlgorithm
 
 
-def _beyond_budget(model: HierarchicalAlgorithm, state: tuple[np.ndarray, ...]) -> bool:
+def beyond_budget(model: HierarchicalAlgorithm, state: tuple[np.ndarray, ...]) -> bool:
     """
     Whether ``predict`` has just gone past the subgoal budget, so that training would have ended the episode
     before this step: HiTS emitted timed subgoal number budget + 1 (``state[2]``), or HAC's top level completed
@@ -54,7 +54,7 @@ def evaluate_hierarchy(
         while True:
             action, state = model.predict(observation, state=state, deterministic=deterministic)
             assert state is not None
-            if _beyond_budget(model, state):
+            if beyond_budget(model, state):
                 break
             observation, reward, terminated, truncated, info = env.step(action)
             episode_return += float(reward)

@@ -133,6 +133,12 @@ class HAC(HierarchicalAlgorithm):
         self.max_actions = max_actions
         self.time_in_subgoal = time_in_subgoal
         self.testing_penalty = testing_penalty
+        if self.return_objective:
+            raise ValueError(
+                "HAC's top level is rewarded for reaching the env goal, but this env maximises a return (it declares "
+                "`return_objective`). The paper's Eq. 4 variant of HAC for such envs is not implemented yet; use HiTS "
+                "with high_reward='summed'."
+            )
         if _init_setup_model:
             self._resolve_horizons()
             self._setup_model()
@@ -243,14 +249,23 @@ class HAC(HierarchicalAlgorithm):
             "desired_goal": np.asarray(goals, dtype=np.float32),
         }
 
-    def _goals_achieved(self, observation: dict[str, np.ndarray], goals: np.ndarray) -> np.ndarray:
-        """Per env and level, whether the level's goal holds in ``observation``; shape ``(n, n_levels)``."""
+    def _goals_achieved(
+        self, observation: dict[str, np.ndarray], goals: np.ndarray, include_top: bool = True
+    ) -> np.ndarray:
+        """
+        Per env and level, whether the level's goal holds in ``observation``; shape ``(n, n_levels)``.
+
+        :param observation: the env's batched observation
+        :param goals: the subgoals of the levels below the top, shape ``(n, n_levels - 1, subgoal_dim)``
+        :param include_top: check the env goal too (``predict`` skips it: the env ends the episode on success)
+        """
         assert self.subgoal_spec is not None
         achieved_subgoal = self.subgoal_spec.achieved_subgoal(observation["observation"])
         below = self.subgoal_spec.is_achieved(achieved_subgoal[:, None, :], goals)
-        top = np.isclose(
-            self.compute_env_reward(observation["achieved_goal"], observation["desired_goal"]).reshape(-1), 0.0
-        )
+        top = np.zeros(len(goals), dtype=bool)
+        if include_top:
+            rewards = self.compute_env_reward(observation["achieved_goal"], observation["desired_goal"])
+            top = np.isclose(rewards.reshape(-1), 0.0)
         return np.concatenate([np.asarray(below), top[:, None]], axis=1)
 
     def _horizon(self, level: int) -> float:
@@ -486,7 +501,7 @@ class HAC(HierarchicalAlgorithm):
             needs_goal[starting] = True
             counts[starting] = 0
         # A level whose goal holds now, or that used its actions, hands control back up.
-        achieved = self._goals_achieved(batch, goals)
+        achieved = self._goals_achieved(batch, goals, include_top=False)
         for level in range(below):
             done_here = ~needs_goal[:, level] & (
                 achieved[:, level:].any(axis=1) | (counts[:, level] >= self._horizon(level))

@@ -96,6 +96,8 @@ class BallInCupEnv(_mujoco.MujocoRenderMixin, gym.Env):
                 "desired_goal": spaces.Box(-goal_bound, goal_bound, dtype=np.float32),
             }
         )
+        # Not a goal env: the objective is the return (reward 1 while the ball is in the cup), see sb3_hits.
+        self.return_objective = True
         self.subgoal_spec = SubgoalSpec(
             space=spaces.Box(SUBGOAL_LOW, SUBGOAL_HIGH, dtype=np.float32),
             thresholds=np.asarray(subgoal_thresholds, dtype=np.float64),

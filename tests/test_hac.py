@@ -118,3 +118,25 @@ def test_evaluate_hierarchy_ends_hac_episodes_at_the_budget():
     force_actions(model, {1: [-0.6], 0: [1.0]})  # every subgoal missed: H = 3 steps each, budget 2
     result = evaluate_hierarchy(model, make_gate_env(gate=False), n_eval_episodes=1, seed=0)
     assert result["lengths"] == [6]
+
+
+def test_return_objective_envs_get_a_clear_error():
+    pytest.importorskip("dm_control")
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    with pytest.raises(ValueError, match="Eq. 4 variant of HAC"):
+        HAC("MultiInputPolicy", gym.make("BallInCup-v1"))
+    with pytest.raises(ValueError, match="high_reward='summed'"):
+        HiTS("MultiInputPolicy", gym.make("BallInCup-v1"))
+
+
+def test_hac_predicts_without_an_env(tmp_path):
+    model = make_static_hac()
+    model.save(tmp_path / "hac")
+    loaded = HAC.load(tmp_path / "hac")  # as rl-zoo's enjoy does: no env
+    observation, _ = make_gate_env(gate=False).reset(seed=0)
+    action, state = loaded.predict(observation, deterministic=True)
+    np.testing.assert_array_equal(action, model.predict(observation, deterministic=True)[0])

@@ -45,7 +45,9 @@ def make_manager(algo: str, env_id: str, folder: pathlib.Path, **kwargs) -> Hier
 @pytest.mark.parametrize("algo", ALGOS)
 def test_every_env_has_an_entry(algo: str) -> None:
     entries = read_entries(HYPERPARAMS / f"{algo}.yml")
-    assert set(sb3_hits_envs.ENV_IDS) <= set(entries)
+    # HAC has no variant for Ball in cup's return objective yet (it refuses such envs).
+    unsupported = {"BallInCup-v1"} if algo == "hac" else set()
+    assert set(sb3_hits_envs.ENV_IDS) - unsupported <= set(entries)
     assert "MomentumGate-v1" in entries
     for entry in entries.values():
         assert entry["policy"] == "MultiInputPolicy"
@@ -57,6 +59,8 @@ def test_every_env_has_an_entry(algo: str) -> None:
 def test_entry_builds_a_model(algo: str, env_id: str, tmp_path: pathlib.Path) -> None:
     if env_id == "BallInCup-v1":
         pytest.importorskip("dm_control")
+        if algo == "hac":
+            pytest.skip("HAC refuses return-objective envs (tests/test_hac.py checks the error)")
     manager = make_manager(algo, env_id, tmp_path)
     model, saved = manager.setup_experiment()
     try:
@@ -169,7 +173,7 @@ def test_samplers_cover_both_levels_and_convert_back() -> None:
         for level, dim in (("low", 1), ("high", 3)):
             if trial.params[f"{level}_ent_mode"] == "auto":
                 assert sampled[f"{level}.ent_coef"] == "auto"
-                assert -2.0 * dim <= sampled[f"{level}.target_entropy"] <= 0.0
+                assert -3.0 * dim <= sampled[f"{level}.target_entropy"] <= 0.0
             else:
                 assert 1e-4 <= sampled[f"{level}.ent_coef"] <= 10.0
         assert convert_level_params(trial.params) == sampled

@@ -12,7 +12,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hits.common import HierarchicalAlgorithm
-from sb3_hits.evaluation import _beyond_budget
+from sb3_hits.evaluation import beyond_budget
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 from sb3_hits.zoo.hyperparams import PROJECT_ALGOS, ZooError
@@ -90,7 +90,7 @@ def run_episodes(
         while True:
             previous = state
             action, state = model.predict(observation, state=state, deterministic=deterministic)
-            if hierarchical and _beyond_budget(model, state):  # type: ignore[arg-type]
+            if hierarchical and beyond_budget(model, state):  # type: ignore[arg-type]
                 break  # training would have ended the episode before this step
             shown = _new_subgoal(model, state, previous) if hierarchical else None
             if shown is not None:

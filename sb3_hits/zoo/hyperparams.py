@@ -21,7 +21,7 @@ import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_hits.common import _HIERARCHY_LEVEL_KEYS
+from sb3_hits.common import HIERARCHY_LEVEL_KEYS
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 
@@ -77,7 +77,7 @@ def constructor_keys(cls: type) -> set[str]:
 
 def level_keys(cls: type) -> set[str]:
     """Keys a level of a hierarchy accepts: its learner's arguments and the hierarchy's per-level keys."""
-    return (constructor_keys(cls) - _SET_BY_HIERARCHY) | set(_HIERARCHY_LEVEL_KEYS)
+    return (constructor_keys(cls) - _SET_BY_HIERARCHY) | set(HIERARCHY_LEVEL_KEYS)
 
 
 def read_entries(path: str | pathlib.Path) -> dict[str, Any]:

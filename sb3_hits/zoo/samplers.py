@@ -27,7 +27,8 @@ def sample_level(trial: optuna.Trial, prefix: str, action_dim: int) -> None:
 
     :param trial: the trial
     :param prefix: the level's name (``low``, ``high``, ``level_1``) or ``""`` for a single learner
-    :param action_dim: the level's action size (the target entropy lies in ``[-2·dim, 0]``)
+    :param action_dim: the level's action size (the target entropy lies in ``[-3·dim, 0]``: Pendulum's tuned
+        lower level has -2.6 for one action)
     """
     name = f"{prefix}_" if prefix else ""
     trial.suggest_float(f"{name}learning_rate", 1e-5, 1e-2, log=True)
@@ -35,7 +36,7 @@ def sample_level(trial: optuna.Trial, prefix: str, action_dim: int) -> None:
     if trial.suggest_categorical(f"{name}ent_mode", ["fixed", "auto"]) == "fixed":
         trial.suggest_float(f"{name}ent_coef", 1e-4, 10.0, log=True)
     else:
-        trial.suggest_float(f"{name}target_entropy", -2.0 * action_dim, 0.0)
+        trial.suggest_float(f"{name}target_entropy", -3.0 * action_dim, 0.0)
 
 
 def _level_prefixes(n_levels: int) -> list[str]:
