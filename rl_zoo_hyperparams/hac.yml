@@ -128,8 +128,6 @@ AntFourRooms-v1:  # not tuned
     ent_coef: auto
     policy_kwargs: {net_arch: [64, 64, 64]}
 
-# HAC's top level is rewarded 0 / -1 for reaching the env goal; Ball in cup's reward is 1 while the ball is in
-# the cup. The entry runs, but HAC has no return objective: it does not optimise this task's return.
 # BallInCup-v1: no entry. Ball in cup maximises a return; HAC's top level rewards reaching a goal, and the
 # paper's Eq. 4 variant of HAC for return objectives is not implemented yet (HAC raises a clear error).
 MomentumGate-v1:  # not tuned: the project's small timing task, HiTS's settings

@@ -127,7 +127,7 @@ def test_return_objective_envs_get_a_clear_error():
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HiTS
 
-    with pytest.raises(ValueError, match="Eq. 4 variant of HAC"):
+    with pytest.raises(ValueError, match=r"Eq\. 4 variant of HAC"):
         HAC("MultiInputPolicy", gym.make("BallInCup-v1"))
     with pytest.raises(ValueError, match="high_reward='summed'"):
         HiTS("MultiInputPolicy", gym.make("BallInCup-v1"))
@@ -138,5 +138,5 @@ def test_hac_predicts_without_an_env(tmp_path):
     model.save(tmp_path / "hac")
     loaded = HAC.load(tmp_path / "hac")  # as rl-zoo's enjoy does: no env
     observation, _ = make_gate_env(gate=False).reset(seed=0)
-    action, state = loaded.predict(observation, deterministic=True)
+    action, _ = loaded.predict(observation, deterministic=True)
     np.testing.assert_array_equal(action, model.predict(observation, deterministic=True)[0])
