@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -25,6 +25,11 @@ GoalFilterFn = Callable[[np.ndarray], np.ndarray]
 _FILTERED_GOAL_DRAWS = 8
 
 TIME_LEFT_KEY = "time_left"
+
+
+def stack_observations(observations: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Per-transition Dict observations stacked into one array per key."""
+    return {key: np.stack([observation[key] for observation in observations]) for key in observations[0]}
 
 
 def normalized_time_left(time_left: np.ndarray | float, delta_t_max: float) -> np.ndarray:
@@ -190,8 +195,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             return
         columns = list(zip(*cache))
         self.add_episode(
-            observations={key: np.stack([obs[key] for obs in columns[0]]) for key in columns[0][0]},
-            next_observations={key: np.stack([obs[key] for obs in columns[1]]) for key in columns[1][0]},
+            observations=stack_observations(columns[0]),
+            next_observations=stack_observations(columns[1]),
             actions=np.stack(columns[2]),
             rewards=np.asarray(columns[3]),
             dones=np.asarray(columns[4]),

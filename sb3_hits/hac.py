@@ -14,7 +14,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import is_vectorized_observation
 
-from sb3_hits.buffers import HierarchicalReplayBuffer
+from sb3_hits.buffers import HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
 from sb3_hits.subgoals import SubgoalSpec
 
@@ -451,8 +451,8 @@ class HAC(HierarchicalAlgorithm):
                 dones[-1] = True  # the end of the level's episode without reaching its goal: bootstrap
                 timeouts[-1] = True
             buffer.add_episode(
-                observations={key: np.stack([obs[key] for obs in observations]) for key in observations[0]},
-                next_observations={key: np.stack([obs[key] for obs in next_observations]) for key in observations[0]},
+                observations=stack_observations(observations),
+                next_observations=stack_observations(next_observations),
                 actions=np.stack(actions),
                 rewards=np.asarray(rewards, dtype=np.float32),
                 dones=dones,

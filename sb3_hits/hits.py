@@ -13,7 +13,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import is_vectorized_observation
 
-from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer
+from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits.wrappers import timed_goal_observation, timed_goal_observation_space
@@ -475,8 +475,8 @@ class HiTS(HierarchicalAlgorithm):
         buffer = self.level_0.replay_buffer
         assert isinstance(buffer, HierarchicalReplayBuffer)
         buffer.add_episode(
-            observations={key: np.stack([obs[key] for obs in observations]) for key in observations[0]},
-            next_observations={key: np.stack([obs[key] for obs in next_observations]) for key in observations[0]},
+            observations=stack_observations(observations),
+            next_observations=stack_observations(next_observations),
             actions=np.stack(actions),
             rewards=np.asarray(rewards, dtype=np.float32),
             dones=dones,
@@ -512,8 +512,8 @@ class HiTS(HierarchicalAlgorithm):
             timeouts = ~dones  # a penalty transition bootstraps unless its segment reached the env goal
             dones = np.ones(length, dtype=bool)
         buffer.add_episode(
-            observations={key: np.stack([obs[key] for obs in observations]) for key in observations[0]},
-            next_observations={key: np.stack([obs[key] for obs in next_observations]) for key in observations[0]},
+            observations=stack_observations(observations),
+            next_observations=stack_observations(next_observations),
             actions=np.stack(actions),
             rewards=np.asarray(rewards, dtype=np.float32),
             dones=dones,
