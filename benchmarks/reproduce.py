@@ -8,7 +8,9 @@ Reproduction runs: several seeds of HiTS, HAC, HAC+time or SAC+HER on one env, r
 every ``--eval-every`` steps (success rate and return; hierarchies end episodes at their subgoal budget, as in
 training) and checkpoints after every evaluation: model, replay buffers, evaluation log and RNG states. Started
 again with the same arguments, a run continues where its last checkpoint stopped (the episode that was running
-is lost). Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/`` (``--hyperparams`` to choose
+is lost). Models and RNG states are committed under ``benchmarks/results/<env>/checkpoints/``; replay buffers stay
+in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers and
+says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/`` (``--hyperparams`` to choose
 another file). ``report`` reads every run's CSV under ``benchmarks/results/<env>/`` and writes a learning-curve
 plot (mean ± std over seeds) and a markdown table.
 """
@@ -29,7 +31,9 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-CHECKPOINTS = ROOT / "benchmarks" / "checkpoints"  # large files, not committed
+# Models and RNG states (small) are committed beside the results, so that a later session on a fresh clone can
+# resume; replay buffers (hundreds of MB at the paper's sizes) stay on this machine only.
+CHECKPOINTS = ROOT / "benchmarks" / "checkpoints"
 HYPERPARAMS = ROOT / "rl_zoo_hyperparams"
 # Envs whose objective is the return (the paper's Drawbridge and Ball in cup); the others report success.
 RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
@@ -126,9 +130,14 @@ def evaluate(model: Any, env_id: str, n_episodes: int) -> tuple[float, float]:
 
 
 def run_paths(algo: str, env_id: str, seed: int) -> tuple[pathlib.Path, pathlib.Path]:
-    """Checkpoint folder and result CSV of one run."""
+    """Checkpoint folder (model and RNG states, committed) and result CSV of one run."""
     name = f"{algo}_seed{seed}"
-    return CHECKPOINTS / env_id / name, RESULTS / env_id / f"{name}.csv"
+    return RESULTS / env_id / "checkpoints" / name, RESULTS / env_id / f"{name}.csv"
+
+
+def buffer_path(folder: pathlib.Path) -> pathlib.Path:
+    """Where a run's replay buffers live: outside git, under benchmarks/checkpoints/."""
+    return CHECKPOINTS / folder.parent.parent.name / f"{folder.name}_buffers.pkl"
 
 
 def save_checkpoint(model: Any, folder: pathlib.Path) -> None:
@@ -138,7 +147,10 @@ def save_checkpoint(model: Any, folder: pathlib.Path) -> None:
     staging = folder.with_name(folder.name + ".saving")
     staging.mkdir(parents=True, exist_ok=True)
     model.save(staging / "model.zip")
-    model.save_replay_buffer(staging / "buffers.pkl")
+    buffers = buffer_path(folder)
+    buffers.parent.mkdir(parents=True, exist_ok=True)
+    model.save_replay_buffer(buffers.with_suffix(".saving.pkl"))
+    buffers.with_suffix(".saving.pkl").replace(buffers)
     # SB3 samples replay batches from NumPy's global generator: its state is part of the run.
     rng = {"numpy": np.random.get_state(), "torch": th.get_rng_state(), "python": random.getstate()}  # noqa: NPY002
     (staging / "rng.pkl").write_bytes(pickle.dumps(rng))
@@ -160,7 +172,15 @@ def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path) -> Any:
 
     model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": SAC}[algo]
     model = model_class.load(folder / "model.zip", env=gym.make(env_id))
-    model.load_replay_buffer(folder / "buffers.pkl")
+    buffers = buffer_path(folder)
+    if buffers.exists():
+        model.load_replay_buffer(buffers)
+    else:
+        # A fresh clone has the model but not the buffers: go on with empty ones, and say so in the results.
+        note = folder.parent.parent / f"{folder.name}.resumes.txt"
+        with note.open("a") as handle:
+            handle.write(f"{model.num_timesteps}: resumed without replay buffers (a fresh machine)\n")
+        print(f"{folder.name}: no replay buffers at {buffers}; resuming with empty buffers", flush=True)
     rng = pickle.loads((folder / "rng.pkl").read_bytes())
     np.random.set_state(rng["numpy"])  # noqa: NPY002
     th.set_rng_state(rng["torch"])
