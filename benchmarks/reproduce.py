@@ -198,7 +198,7 @@ def run_seed(job: dict[str, Any]) -> str:
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     if (folder / "model.zip").exists():
         model = load_checkpoint(algo, env_id, folder)
-        elapsed = _last_wall_seconds(csv_path)
+        elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
         model = make_model(algo, env_id, seed, load_settings(algo, env_id, job.get("hyperparams")))
         elapsed = 0.0
@@ -221,8 +221,14 @@ def run_seed(job: dict[str, Any]) -> str:
     return f"{algo} seed {seed} done at {model.num_timesteps} steps"
 
 
-def _last_wall_seconds(csv_path: pathlib.Path) -> float:
-    rows = list(csv.DictReader(csv_path.open()))
+def _drop_rows_after(csv_path: pathlib.Path, steps: int) -> float:
+    """Keep the evaluations up to the checkpoint (a run killed between its evaluation and its save has one more);
+    return the wall-clock seconds trained so far."""
+    rows = [row for row in csv.DictReader(csv_path.open()) if int(float(row["steps"])) <= steps]
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=CSV_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
     return float(rows[-1]["wall_seconds"]) if rows else 0.0
 
 
