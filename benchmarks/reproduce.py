@@ -10,9 +10,9 @@ training) and checkpoints after every evaluation: model, replay buffers, evaluat
 again with the same arguments, a run continues where its last checkpoint stopped (the episode that was running
 is lost). Models and RNG states are committed under ``benchmarks/results/<env>/checkpoints/``; replay buffers stay
 in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers and
-says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/`` (``--hyperparams`` to choose
-another file). ``report`` reads every run's CSV under ``benchmarks/results/<env>/`` and writes a learning-curve
-plot (mean ± std over seeds) and a markdown table.
+says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/``
+(``--hyperparams`` to choose another file). ``report`` reads every run's CSV under ``benchmarks/results/<env>/``
+and writes a learning-curve plot (mean ± std over seeds) and a markdown table.
 """
 
 from __future__ import annotations
