@@ -204,6 +204,7 @@ def run_seed(job: dict[str, Any]) -> str:
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
             csv.writer(handle).writerow(CSV_FIELDS)
+        csv_path.with_suffix(".json").write_text(json.dumps({**job, "command": command_of(job)}, default=str) + "\n")
     while model.num_timesteps < job["steps"]:
         chunk = min(job["eval_every"], job["steps"] - model.num_timesteps)
         start = time.time()
@@ -219,6 +220,15 @@ def run_seed(job: dict[str, Any]) -> str:
             flush=True,
         )
     return f"{algo} seed {seed} done at {model.num_timesteps} steps"
+
+
+def command_of(job: dict[str, Any]) -> str:
+    """The command line that trains (or resumes) this run."""
+    command = (
+        f"python benchmarks/reproduce.py run --algo {job['algo']} --env {job['env']} --seeds {job['seed']} "
+        f"--steps {job['steps']} --eval-every {job['eval_every']} --eval-episodes {job['eval_episodes']}"
+    )
+    return command + (f" --hyperparams {job['hyperparams']}" if job.get("hyperparams") else "")
 
 
 def _drop_rows_after(csv_path: pathlib.Path, steps: int) -> float:
@@ -274,6 +284,13 @@ def report(env_id: str) -> None:
             f"| {algo} | {len(seeds)} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
             f"| {per_1e5:.1f} min |"
         )
+    commands = sorted(json.loads(path.read_text())["command"] for path in (RESULTS / env_id).glob("*_seed*.json"))
+    table += [
+        "",
+        "Produced by (each resumable; then `python benchmarks/reproduce.py report --env " + env_id + "`):",
+        "",
+    ]
+    table += [f"    {command}" for command in commands]
     axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=env_id)
     axis.grid(alpha=0.3)
     axis.legend()
