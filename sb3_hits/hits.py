@@ -217,6 +217,14 @@ class HiTS(HierarchicalAlgorithm):
     def _default_level_kwargs(self, level: int) -> dict[str, Any]:
         return {"gamma": 0.99 if level == 0 else 0.97}
 
+    def _setup_model(self) -> None:
+        # ``HiTS.load(path, high_kwargs=...)`` sets these as attributes: fold them into the levels they override.
+        for name, level in (("low_kwargs", 0), ("high_kwargs", 1)):
+            overrides = self.__dict__.pop(name, None)
+            if overrides:
+                self.level_kwargs[level] = {**self.level_kwargs[level], **overrides}
+        super()._setup_model()
+
     def _build_levels(self) -> None:
         assert self.subgoal_spec is not None and self.delta_t_max is not None
         assert isinstance(self.observation_space, spaces.Dict) and isinstance(self.action_space, spaces.Box)

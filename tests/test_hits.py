@@ -349,3 +349,11 @@ def test_evaluate_hierarchy_ends_episodes_at_the_budget():
     force_actions(no_budget, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
     # Without a budget the episode runs until x = 0.5 is within 0.05 of the goal (0.546 for seed 0): 9 steps.
     assert evaluate_hierarchy(no_budget, make_gate_env(gate=False), n_eval_episodes=1, seed=0)["lengths"] == [9]
+
+
+def test_load_applies_level_overrides(tmp_path):
+    model = make_static_hits()
+    model.save(tmp_path / "hits")
+    loaded = HiTS.load(tmp_path / "hits", env=make_gate_env(gate=False), high_kwargs=dict(learning_rate=0.0123))
+    assert loaded.high.learning_rate == 0.0123
+    assert loaded.low.learning_rate == model.low.learning_rate
