@@ -172,7 +172,8 @@ class HiTS(HierarchicalAlgorithm):
         self.testing_penalty = testing_penalty
         self.deterministic_testing = deterministic_testing
         self.squash_high_critic = squash_high_critic
-        if self.return_objective and high_reward == "released":
+        # Checked only for new models: `load` constructs with defaults, then restores the saved settings.
+        if _init_setup_model and self.return_objective and high_reward == "released":
             raise ValueError(
                 "The env maximises a return (it declares `return_objective`), so the released reward form, which "
                 "rewards reaching the env goal, does not apply: pass high_reward='summed' (paper Eq. 4) and "
