@@ -120,7 +120,7 @@ def test_evaluate_hierarchy_ends_hac_episodes_at_the_budget():
     assert result["lengths"] == [6]
 
 
-def test_return_objective_envs_get_a_clear_error():
+def test_return_objective_envs_get_a_clear_error(tmp_path):
     pytest.importorskip("dm_control")
     import gymnasium as gym
 
@@ -131,6 +131,16 @@ def test_return_objective_envs_get_a_clear_error():
         HAC("MultiInputPolicy", gym.make("BallInCup-v1"))
     with pytest.raises(ValueError, match="high_reward='summed'"):
         HiTS("MultiInputPolicy", gym.make("BallInCup-v1"))
+    # The supported form builds, saves and loads.
+    model = HiTS(
+        "MultiInputPolicy",
+        gym.make("BallInCup-v1"),
+        high_reward="summed",
+        high_kwargs=dict(n_sampled_goal=0),
+        learner_kwargs=dict(buffer_size=1000),
+    )
+    model.save(tmp_path / "hits")
+    assert HiTS.load(tmp_path / "hits", env=gym.make("BallInCup-v1")).high_reward == "summed"
 
 
 def test_hac_predicts_without_an_env(tmp_path):
