@@ -128,8 +128,23 @@ AntFourRooms-v1:  # not tuned
     ent_coef: auto
     policy_kwargs: {net_arch: [64, 64, 64]}
 
-# BallInCup-v1: no entry. Ball in cup maximises a return; HAC's top level rewards reaching a goal, and the
-# paper's Eq. 4 variant of HAC for return objectives is not implemented yet (HAC raises a clear error).
+# Ball in cup maximises a return: the top level is rewarded with the summed env reward minus c (paper Eq. 4).
+BallInCup-v1:  # not tuned
+  n_timesteps: !!float 3e5
+  policy: MultiInputPolicy
+  n_levels: 2
+  subgoal_budget: 20
+  top_reward: summed
+  learner_kwargs:
+    learning_rate: 3.0e-4
+    tau: 0.005
+    batch_size: 256
+    gradient_steps: 0.5
+    learning_starts: 5000
+    gamma: 0.98
+    ent_coef: auto
+    policy_kwargs: {net_arch: [64, 64]}
+
 MomentumGate-v1:  # not tuned: the project's small timing task, HiTS's settings
   n_timesteps: 24000
   policy: MultiInputPolicy

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch as th
@@ -43,6 +43,8 @@ class _HACRollout:
         self.episode_return = np.zeros(n_envs)
         self.episode_length = np.zeros(n_envs, dtype=np.int64)
         self.episode_success = np.zeros(n_envs, dtype=bool)
+        # Env reward summed since the top level's current action began (the "summed" top-level reward).
+        self.top_env_reward = np.zeros(n_envs)
         self.stats = RolloutStats(window)
 
 
@@ -69,6 +71,10 @@ class HAC(HierarchicalAlgorithm):
     :param level_kwargs: learner keyword arguments per level (lowest first); see :class:`HierarchicalAlgorithm`
     :param learner_kwargs: keyword arguments shared by every level
     :param testing_penalty: reward of a missed tested subgoal (default: ``-max_actions`` of the level below)
+    :param top_reward: ``"goal"``: 0 when the env goal is reached, else −1 (Levy's HAC); ``"summed"``: the env
+        rewards summed over the top level's action minus ``subgoal_cost`` (paper Eq. 4, for envs that maximise a
+        return such as Ball in cup; the top level then never reaches a goal and gets no hindsight goals)
+    :param subgoal_cost: c of the ``"summed"`` top-level reward
     :param train_freq: train every ``train_freq`` env steps; ``None`` after every finished episode
     :param max_episode_steps: T (default: from the env's registration)
     :param testing_fraction: share of tested subgoals
@@ -96,6 +102,8 @@ class HAC(HierarchicalAlgorithm):
         level_kwargs: list[dict[str, Any] | None] | None = None,
         learner_kwargs: dict[str, Any] | None = None,
         testing_penalty: float | None = None,
+        top_reward: Literal["goal", "summed"] = "goal",
+        subgoal_cost: float = 1.0,
         train_freq: int | None = None,
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
@@ -133,11 +141,15 @@ class HAC(HierarchicalAlgorithm):
         self.max_actions = max_actions
         self.time_in_subgoal = time_in_subgoal
         self.testing_penalty = testing_penalty
-        if self.return_objective:
+        if top_reward not in ("goal", "summed"):
+            raise ValueError(f"top_reward must be 'goal' or 'summed', got {top_reward!r}.")
+        self.top_reward = top_reward
+        self.subgoal_cost = float(subgoal_cost)
+        # Checked only for new models: `load` constructs with defaults, then restores the saved settings.
+        if _init_setup_model and self.return_objective and top_reward == "goal":
             raise ValueError(
                 "HAC's top level is rewarded for reaching the env goal, but this env maximises a return (it declares "
-                "`return_objective`). The paper's Eq. 4 variant of HAC for such envs is not implemented yet; use HiTS "
-                "with high_reward='summed'."
+                "`return_objective`): pass top_reward='summed' (the paper's Eq. 4 variant of HAC)."
             )
         if _init_setup_model:
             self._resolve_horizons()
@@ -214,6 +226,10 @@ class HAC(HierarchicalAlgorithm):
             buffer = learner.replay_buffer
             assert isinstance(buffer, HierarchicalReplayBuffer)
             buffer.goal_reward_fn = self._top_reward if level == self.n_levels - 1 else self._subgoal_reward
+        if self.top_reward == "summed":
+            top_buffer = self.levels[-1].replay_buffer
+            assert isinstance(top_buffer, HierarchicalReplayBuffer)
+            top_buffer.her_ratio = 0.0  # no env goal to relabel
 
     def _subgoal_reward(
         self, achieved: np.ndarray, goal: np.ndarray, actions: np.ndarray, steps: np.ndarray
@@ -263,7 +279,7 @@ class HAC(HierarchicalAlgorithm):
         achieved_subgoal = self.subgoal_spec.achieved_subgoal(observation["observation"])
         below = self.subgoal_spec.is_achieved(achieved_subgoal[:, None, :], goals)
         top = np.zeros(len(goals), dtype=bool)
-        if include_top:
+        if include_top and self.top_reward == "goal":
             rewards = self.compute_env_reward(observation["achieved_goal"], observation["desired_goal"])
             top = np.isclose(rewards.reshape(-1), 0.0)
         return np.concatenate([np.asarray(below), top[:, None]], axis=1)
@@ -307,6 +323,8 @@ class HAC(HierarchicalAlgorithm):
                 tested = self._rng.uniform(size=len(env_indices)) < self.testing_fraction
                 rollout.testing[env_indices, level - 1] = tested | greedy
                 rollout.actions[env_indices, level] = scaled
+                if level == self.n_levels - 1:
+                    rollout.top_env_reward[env_indices] = 0.0
                 for row, env_index in enumerate(env_indices):
                     rollout.start_obs[env_index][level] = {key: value[row].copy() for key, value in level_obs.items()}
 
@@ -333,6 +351,7 @@ class HAC(HierarchicalAlgorithm):
         next_low_obs = self.level_observation(0, next_obs, rollout.goals[:, 0])
         achieved = self._goals_achieved(next_obs, rollout.goals)
         rollout.episode_return += rewards
+        rollout.top_env_reward += rewards
         rollout.episode_length += 1
         rollout.episode_success |= achieved[:, -1]
 
@@ -425,6 +444,8 @@ class HAC(HierarchicalAlgorithm):
         if not subgoal_reached:
             action = self.subgoal_spec.scale(self.subgoal_spec.achieved_subgoal(next_obs["observation"]))
         reward = 0.0 if achieved[parent] else -1.0
+        if parent == self.n_levels - 1 and self.top_reward == "summed":
+            reward = float(rollout.top_env_reward[env_index]) - self.subgoal_cost
         episode = rollout.episodes[env_index][parent]
         episode.transitions.append((start_obs, next_parent_obs, action, reward, bool(achieved[parent])))
         stats = rollout.stats

@@ -127,8 +127,17 @@ def test_return_objective_envs_get_a_clear_error(tmp_path):
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HiTS
 
-    with pytest.raises(ValueError, match=r"Eq\. 4 variant of HAC"):
+    with pytest.raises(ValueError, match="top_reward='summed'"):
         HAC("MultiInputPolicy", gym.make("BallInCup-v1"))
+    hac = HAC(
+        "MultiInputPolicy",
+        gym.make("BallInCup-v1"),
+        top_reward="summed",
+        subgoal_budget=20,
+        learner_kwargs=dict(buffer_size=2000, batch_size=8, policy_kwargs=dict(net_arch=[8])),
+    )
+    hac.learn(300)
+    assert hac.level_1.replay_buffer.her_ratio == 0.0
     with pytest.raises(ValueError, match="high_reward='summed'"):
         HiTS("MultiInputPolicy", gym.make("BallInCup-v1"))
     # The supported form builds, saves and loads.
@@ -150,3 +159,12 @@ def test_hac_predicts_without_an_env(tmp_path):
     observation, _ = make_gate_env(gate=False).reset(seed=0)
     action, _ = loaded.predict(observation, deterministic=True)
     np.testing.assert_array_equal(action, model.predict(observation, deterministic=True)[0])
+
+
+def test_summed_top_reward_is_the_segment_return_minus_c():
+    model = make_static_hac(top_reward="summed", subgoal_cost=1.0)
+    force_actions(model, {1: [-0.6], 0: [1.0]})  # missed subgoals, 3 steps each, budget 2
+    start_rollout(model)
+    step(model, 6)
+    # Each top-level action lasted 3 env steps of reward -1: -3 - c.
+    np.testing.assert_array_equal(model.level_1.replay_buffer.rewards[:2, 0], [-4.0, -4.0])

@@ -45,9 +45,7 @@ def make_manager(algo: str, env_id: str, folder: pathlib.Path, **kwargs) -> Hier
 @pytest.mark.parametrize("algo", ALGOS)
 def test_every_env_has_an_entry(algo: str) -> None:
     entries = read_entries(HYPERPARAMS / f"{algo}.yml")
-    # HAC has no variant for Ball in cup's return objective yet (it refuses such envs).
-    unsupported = {"BallInCup-v1"} if algo == "hac" else set()
-    assert set(sb3_hits_envs.ENV_IDS) - unsupported <= set(entries)
+    assert set(sb3_hits_envs.ENV_IDS) <= set(entries)
     assert "MomentumGate-v1" in entries
     for entry in entries.values():
         assert entry["policy"] == "MultiInputPolicy"
@@ -59,8 +57,6 @@ def test_every_env_has_an_entry(algo: str) -> None:
 def test_entry_builds_a_model(algo: str, env_id: str, tmp_path: pathlib.Path) -> None:
     if env_id == "BallInCup-v1":
         pytest.importorskip("dm_control")
-        if algo == "hac":
-            pytest.skip("HAC refuses return-objective envs (tests/test_hac.py checks the error)")
     manager = make_manager(algo, env_id, tmp_path)
     model, saved = manager.setup_experiment()
     try:
