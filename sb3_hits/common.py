@@ -22,6 +22,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_hits.buffers import GoalFilterFn, HierarchicalReplayBuffer
@@ -428,6 +429,22 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             if random_rows.any():
                 actions[random_rows] = self._rng.uniform(-1.0, 1.0, size=(int(random_rows.sum()), action_dim))
         return actions
+
+    def _batch_observation(self, observation: Any) -> tuple[dict[str, np.ndarray], bool]:
+        """
+        ``predict``'s input as a batch: the env's Dict observation of one env or of a VecEnv.
+
+        :return: the batched observation (float32) and whether the input was already a batch
+        """
+        if not isinstance(observation, dict):
+            raise ValueError(
+                f"{type(self).__name__} expects the env's Dict observation (observation, achieved_goal, desired_goal)."
+            )
+        vectorized = is_vectorized_observation(observation, self.observation_space)  # type: ignore[arg-type]
+        batch = {key: np.asarray(value, dtype=np.float32) for key, value in observation.items()}
+        if not vectorized:
+            batch = {key: value[None] for key, value in batch.items()}
+        return batch, vectorized
 
     def _env_actions(self, scaled_actions: np.ndarray) -> np.ndarray:
         """Map level 0's squashed actions onto the env's action space."""

@@ -12,7 +12,6 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
-from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_hits.buffers import HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
@@ -502,13 +501,8 @@ class HAC(HierarchicalAlgorithm):
         :param deterministic: mean actions at every level
         :return: env actions and the new state
         """
-        if not isinstance(observation, dict):
-            raise ValueError("HAC expects the env's Dict observation (observation, achieved_goal, desired_goal).")
         assert self.subgoal_spec is not None
-        vectorized = is_vectorized_observation(observation, self.observation_space)  # type: ignore[arg-type]
-        batch = {key: np.asarray(value, dtype=np.float32) for key, value in observation.items()}
-        if not vectorized:
-            batch = {key: value[None] for key, value in batch.items()}
+        batch, vectorized = self._batch_observation(observation)
         n_envs = len(batch["observation"])
         below = self.n_levels - 1
         if state is None:

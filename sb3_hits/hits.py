@@ -11,7 +11,6 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
-from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
@@ -557,12 +556,7 @@ class HiTS(HierarchicalAlgorithm):
         :return: env actions and the new state
         """
         assert self.subgoal_spec is not None and self.delta_t_max is not None
-        if not isinstance(observation, dict):
-            raise ValueError("HiTS expects the env's Dict observation (observation, achieved_goal, desired_goal).")
-        vectorized = is_vectorized_observation(observation, self.observation_space)  # type: ignore[arg-type]
-        batch = {key: np.asarray(value, dtype=np.float32) for key, value in observation.items()}
-        if not vectorized:
-            batch = {key: value[None] for key, value in batch.items()}
+        batch, vectorized = self._batch_observation(observation)
         n_envs = len(batch["observation"])
         if state is None:
             subgoal = np.zeros((n_envs, self.subgoal_spec.subgoal_dim), dtype=np.float32)
