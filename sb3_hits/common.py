@@ -545,7 +545,10 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         raise NotImplementedError
 
     def _record_hierarchy_stats(self) -> None:
-        """Log a subclass's hierarchy metrics (subgoal achievement rate, ...)."""
+        """Log the hierarchy's metrics (subgoal achievement rate, mean Δt, testing-penalty rate)."""
+        stats = getattr(self._rollout, "stats", None)
+        if isinstance(stats, RolloutStats):
+            stats.record(self.logger)
 
     def _dump_logs(self) -> None:
         assert self.ep_info_buffer is not None and self.ep_success_buffer is not None

@@ -480,10 +480,6 @@ class HAC(HierarchicalAlgorithm):
                 hindsight=np.full(length, hindsight),
             )
 
-    def _record_hierarchy_stats(self) -> None:
-        if self._rollout is not None:
-            self._rollout.stats.record(self.logger)
-
     # ------------------------------------------------------------------ acting (evaluation)
     def predict(
         self,

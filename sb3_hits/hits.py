@@ -530,10 +530,6 @@ class HiTS(HierarchicalAlgorithm):
             segment_steps=np.asarray(steps, dtype=np.float32),
         )
 
-    def _record_hierarchy_stats(self) -> None:
-        if self._rollout is not None:
-            self._rollout.stats.record(self.logger)
-
     # ------------------------------------------------------------------ acting (evaluation)
     def predict(
         self,
