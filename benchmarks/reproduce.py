@@ -73,17 +73,21 @@ def _evaluate_dict_strings(settings: dict[str, Any]) -> dict[str, Any]:
     return settings
 
 
-def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any]) -> Any:
-    """Build a fresh model (SAC+HER for ``sac``)."""
+def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any], learner: str = "FastSAC") -> Any:
+    """Build a fresh model (SAC+HER for ``sac``) whose levels are ``learner`` (FastSAC or SB3's SAC)."""
     from stable_baselines3 import SAC, HerReplayBuffer
 
     import sb3_hits_envs  # noqa: F401
-    from sb3_hits import HAC, HiTS
+    from sb3_hits import HAC, FastSAC, HiTS
 
+    learner_class = {"FastSAC": FastSAC, "SAC": SAC}[learner]
     if algo == "hits":
-        return HiTS("MultiInputPolicy", env_id, seed=seed, **settings)
+        return HiTS(
+            "MultiInputPolicy", env_id, seed=seed, low_class=learner_class, high_class=learner_class, **settings
+        )
     if algo in ("hac", "hac_time"):
-        return HAC("MultiInputPolicy", env_id, seed=seed, **settings)
+        level_classes = [learner_class] * settings.get("n_levels", 2)
+        return HAC("MultiInputPolicy", env_id, seed=seed, level_classes=level_classes, **settings)
     if algo == "sac":
         import gymnasium as gym
         from stable_baselines3.sac.policies import MultiInputPolicy
@@ -95,7 +99,7 @@ def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any]) -> A
         settings = {**settings, "learning_starts": max(settings.get("learning_starts", 100), episode_length)}
         # The baseline's rewards are <= 0 too: the same log-sigmoid critic as the hierarchies (SPEC §1.4).
         policy = negative_critic_policy(MultiInputPolicy)
-        return SAC(policy, env_id, seed=seed, replay_buffer_class=HerReplayBuffer, **settings)
+        return learner_class(policy, env_id, seed=seed, replay_buffer_class=HerReplayBuffer, **settings)
     raise ValueError(f"Unknown algo {algo!r}: use hits, hac, hac_time or sac.")
 
 
@@ -129,9 +133,9 @@ def evaluate(model: Any, env_id: str, n_episodes: int) -> tuple[float, float]:
     return float(np.mean(successes)), float(np.mean(returns))
 
 
-def run_paths(algo: str, env_id: str, seed: int) -> tuple[pathlib.Path, pathlib.Path]:
+def run_paths(algo: str, env_id: str, seed: int, tag: str = "") -> tuple[pathlib.Path, pathlib.Path]:
     """Checkpoint folder (model and RNG states, committed) and result CSV of one run."""
-    name = f"{algo}_seed{seed}"
+    name = f"{algo}-{tag}_seed{seed}" if tag else f"{algo}_seed{seed}"
     return RESULTS / env_id / "checkpoints" / name, RESULTS / env_id / f"{name}.csv"
 
 
@@ -165,12 +169,12 @@ def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path) -> Any:
     """Restore a model, its replay buffers and the RNG states."""
     import gymnasium as gym
     import torch as th
-    from stable_baselines3 import SAC
 
     import sb3_hits_envs  # noqa: F401
-    from sb3_hits import HAC, HiTS
+    from sb3_hits import HAC, FastSAC, HiTS
 
-    model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": SAC}[algo]
+    # FastSAC loads models saved by SB3's SAC as well (same networks and optimizers).
+    model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": FastSAC}[algo]
     model = model_class.load(folder / "model.zip", env=gym.make(env_id))
     buffers = buffer_path(folder)
     if buffers.exists():
@@ -194,13 +198,14 @@ def run_seed(job: dict[str, Any]) -> str:
 
     th.set_num_threads(1)
     algo, env_id, seed = job["algo"], job["env"], job["seed"]
-    folder, csv_path = run_paths(algo, env_id, seed)
+    folder, csv_path = run_paths(algo, env_id, seed, job.get("tag", ""))
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     if (folder / "model.zip").exists():
         model = load_checkpoint(algo, env_id, folder)
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
-        model = make_model(algo, env_id, seed, load_settings(algo, env_id, job.get("hyperparams")))
+        settings = load_settings(algo, env_id, job.get("hyperparams"))
+        model = make_model(algo, env_id, seed, settings, job.get("learner", "FastSAC"))
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
             csv.writer(handle).writerow(CSV_FIELDS)
@@ -228,6 +233,10 @@ def command_of(job: dict[str, Any]) -> str:
         f"python benchmarks/reproduce.py run --algo {job['algo']} --env {job['env']} --seeds {job['seed']} "
         f"--steps {job['steps']} --eval-every {job['eval_every']} --eval-episodes {job['eval_episodes']}"
     )
+    if job.get("learner", "FastSAC") != "FastSAC":
+        command += f" --learner {job['learner']}"
+    if job.get("tag"):
+        command += f" --tag {job['tag']}"
     return command + (f" --hyperparams {job['hyperparams']}" if job.get("hyperparams") else "")
 
 
@@ -312,6 +321,10 @@ def main() -> None:
     run.add_argument("--eval-episodes", type=int, default=10)
     run.add_argument("--workers", type=int, default=2)
     run.add_argument("--hyperparams", type=pathlib.Path, default=None)
+    run.add_argument(
+        "--learner", choices=["FastSAC", "SAC"], default="FastSAC", help="every level's learner (new runs only)"
+    )
+    run.add_argument("--tag", default="", help="name suffix: runs are <algo>-<tag>_seed<k>")
     summary = commands.add_parser("report", help="plot and tabulate an env's runs")
     summary.add_argument("--env", required=True)
     args = parser.parse_args()
@@ -327,6 +340,8 @@ def main() -> None:
             "eval_every": args.eval_every,
             "eval_episodes": args.eval_episodes,
             "hyperparams": args.hyperparams,
+            "learner": args.learner,
+            "tag": args.tag,
         }
         for seed in args.seeds
     ]

@@ -1,6 +1,7 @@
 """sb3-hits: hierarchical RL with timed subgoals (HiTS) and HAC for Stable-Baselines3."""
 
 from sb3_hits.buffers import HierarchicalReplayBuffer
+from sb3_hits.fast_sac import ConcatExtractor, FastSAC
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 from sb3_hits.policies import LogSigmoidCriticMixin, negative_critic_policy
@@ -9,6 +10,8 @@ from sb3_hits.wrappers import TimedGoalWrapper
 
 __all__ = [
     "HAC",
+    "ConcatExtractor",
+    "FastSAC",
     "HiTS",
     "HierarchicalReplayBuffer",
     "LogSigmoidCriticMixin",

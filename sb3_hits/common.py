@@ -15,7 +15,6 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -26,6 +25,7 @@ from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_hits.buffers import GoalFilterFn, HierarchicalReplayBuffer
+from sb3_hits.fast_sac import FastSAC
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
 
@@ -97,15 +97,16 @@ def episode_length_from_env(env: VecEnv | None) -> int | None:
 
 class HierarchicalAlgorithm(BaseAlgorithm):
     """
-    Base of the hierarchical algorithms: a stack of levels, each an SB3 off-policy learner (SAC by default)
-    with its own :class:`~sb3_hits.buffers.HierarchicalReplayBuffer`. Level 0 acts in the env; level ``i > 0``
+    Base of the hierarchical algorithms: a stack of levels, each an SB3 off-policy learner
+    (:class:`~sb3_hits.fast_sac.FastSAC`, SB3's SAC with a leaner update loop, by default) with its own
+    :class:`~sb3_hits.buffers.HierarchicalReplayBuffer`. Level 0 acts in the env; level ``i > 0``
     emits (timed) subgoals for level ``i - 1``. Subclasses define the levels' spaces and the rollout.
 
     :param policy: ``"MultiInputPolicy"`` (each learner's own) or a policy class used at every level
     :param env: the env (goal-based Gymnasium env, env id or VecEnv)
     :param n_levels: number of levels
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
-    :param level_classes: per level (lowest first), the SB3 off-policy class; default SAC everywhere
+    :param level_classes: per level (lowest first), the SB3 off-policy class; default ``FastSAC`` everywhere
     :param level_kwargs: per level (lowest first), keyword arguments of its learner (``learning_rate``,
         ``buffer_size``, ``batch_size``, ``tau``, ``gamma``, ``ent_coef``, ``target_entropy``, ``policy_kwargs``,
         ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
@@ -165,7 +166,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         if n_levels < 2:
             raise ValueError(f"A hierarchy needs at least 2 levels, got n_levels={n_levels}.")
         self.n_levels = n_levels
-        self.level_classes = list(level_classes) if level_classes is not None else [SAC] * n_levels
+        self.level_classes = list(level_classes) if level_classes is not None else [FastSAC] * n_levels
         self.level_kwargs = [dict(kwargs or {}) for kwargs in (level_kwargs or [None] * n_levels)]
         if len(self.level_classes) != n_levels or len(self.level_kwargs) != n_levels:
             raise ValueError(

@@ -66,7 +66,7 @@ class HAC(HierarchicalAlgorithm):
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
     :param time_in_subgoal: HAC+time: the last entry of ``observation["observation"]`` must be the episode time
         ``2·step/T − 1``; it joins the subgoal, achieved only within one step of the desired time
-    :param level_classes: SB3 off-policy class per level (lowest first); default SAC
+    :param level_classes: SB3 off-policy class per level (lowest first); default ``FastSAC``
     :param level_kwargs: learner keyword arguments per level (lowest first); see :class:`HierarchicalAlgorithm`
     :param learner_kwargs: keyword arguments shared by every level
     :param testing_penalty: reward of a missed tested subgoal (default: ``-max_actions`` of the level below)

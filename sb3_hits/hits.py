@@ -14,6 +14,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
+from sb3_hits.fast_sac import FastSAC
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits.wrappers import timed_goal_observation, timed_goal_observation_space
 
@@ -64,8 +65,8 @@ class HiTS(HierarchicalAlgorithm):
     The higher level (``high``, level 1) observes the env observation and goal and emits timed subgoals
     ``(g, Δt)``; the lower level (``low``, level 0) observes its part of the state, ``g`` and the time left, and
     acts in the env for exactly ``max(1, ⌈Δt⌉)`` steps. It is rewarded 1 when the subgoal is achieved at the step
-    the time runs out. Both levels are SB3 off-policy learners (SAC by default) with hindsight action relabeling,
-    testing transitions and (timed) HER.
+    the time runs out. Both levels are SB3 off-policy learners (:class:`~sb3_hits.fast_sac.FastSAC` by default)
+    with hindsight action relabeling, testing transitions and (timed) HER.
 
     :param policy: ``"MultiInputPolicy"`` or a policy class used at both levels
     :param env: a goal-based env declaring ``subgoal_spec`` (or pass ``subgoal_spec``), an env id or a VecEnv
@@ -74,8 +75,8 @@ class HiTS(HierarchicalAlgorithm):
     :param delta_t_max: Δt_max (default: T / subgoal_budget)
     :param delta_t_min: Δt_min, the shortest Δt the higher level may choose
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
-    :param high_class: SB3 off-policy class of the higher level (SAC, TD3, TQC, ...)
-    :param low_class: SB3 off-policy class of the lower level
+    :param high_class: SB3 off-policy class of the higher level (default ``FastSAC``; SAC, TD3, TQC, ...)
+    :param low_class: SB3 off-policy class of the lower level (default ``FastSAC``)
     :param high_kwargs: keyword arguments of the higher level's learner, plus ``gradient_steps``,
         ``learning_starts``, ``n_sampled_goal``, ``goal_selection_strategy`` (see :class:`HierarchicalAlgorithm`)
     :param low_kwargs: the same for the lower level
@@ -137,14 +138,13 @@ class HiTS(HierarchicalAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        from stable_baselines3 import SAC
 
         super().__init__(
             policy,
             env,
             n_levels=2,
             subgoal_spec=subgoal_spec,
-            level_classes=[low_class or SAC, high_class or SAC],
+            level_classes=[low_class or FastSAC, high_class or FastSAC],
             level_kwargs=[low_kwargs, high_kwargs],
             learner_kwargs=learner_kwargs,
             train_freq=train_freq,

@@ -1,0 +1,551 @@
+"""
+Training throughput of HiTS, HAC and SAC+HER at equal update work, against a pure-torch floor.
+
+    python benchmarks/throughput.py                      # Drawbridge and Platforms, n_envs 1 and 4 (~20 min)
+    python benchmarks/throughput.py --envs Drawbridge-v1 --n-envs 1 --steps 2000
+    python benchmarks/throughput.py --compile-trial      # also time a torch.compile'd update (~2 min compiling)
+    python benchmarks/throughput.py --memory             # RSS of HiTS on Platforms with 5e6-transition buffers
+
+Every configuration runs in its own process with one torch thread (peak RSS is per configuration). All three
+algorithms get the paper's net size and batch size of HiTS on the env, and the same number of gradient steps per
+env step counted over all levels (HiTS's: Drawbridge 1.0 per level, Platforms 0.5 per level). Each learner class
+is run twice: SB3's ``SAC`` and :class:`~sb3_hits.fast_sac.FastSAC` (the hierarchies' default). After a warm-up
+that fills the replay buffers, ``--steps`` env steps are timed and split into updates (of which buffer sampling),
+policy inference, env steps and the rest (bookkeeping: hindsight relabeling at episode ends, buffers, logging).
+
+The floor is a SAC update written directly in eager torch with the same networks and batch size (fused Adam,
+fused target update, tensors already in memory): what one gradient step costs without any framework around it.
+Results go to ``benchmarks/results/throughput.md`` (table) and ``throughput.json`` (all figures).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import platform
+import resource
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from typing import Any
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+
+# HiTS's paper settings per env (SPEC §5); the other algorithms get the same update work.
+ENV_SETTINGS: dict[str, dict[str, Any]] = {
+    "Drawbridge-v1": {"net_arch": [32, 32], "batch_size": 256, "gradient_steps_per_level": 1.0, "budget": 5},
+    "Platforms-v1": {"net_arch": [32, 32], "batch_size": 512, "gradient_steps_per_level": 0.5, "budget": 10},
+}
+ALGOS = ("hits", "hac", "sac")
+# Every algorithm trains every TRAIN_FREQ env steps, so that a timed window holds all the updates of its steps
+# (the hierarchies' default, training after each episode, would leave a 1000-step Drawbridge episode untrained).
+TRAIN_FREQ = 50
+LEARNERS = ("SAC", "FastSAC")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# One configuration (runs in a child process)
+# ---------------------------------------------------------------------------------------------------------------
+
+
+class Timers:
+    """Wall-clock seconds spent inside wrapped methods, per bucket."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
+
+    def wrap(self, owner: Any, name: str, bucket: str) -> None:
+        """Replace ``owner.name`` by a timed call of the original (on this instance only)."""
+        original: Callable[..., Any] = getattr(owner, name)
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.seconds[bucket] += time.perf_counter() - start
+                self.calls[bucket] += 1
+
+        setattr(owner, name, timed)
+
+    def reset(self) -> None:
+        self.seconds.clear()
+        self.calls.clear()
+
+
+def build_model(algo: str, env_id: str, learner_name: str, n_envs: int, seed: int = 0) -> Any:
+    """A HiTS, HAC or SAC+HER model with equal update work per env step (see the module docstring)."""
+    from stable_baselines3 import SAC, HerReplayBuffer
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.sac.policies import MultiInputPolicy
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HAC, FastSAC, HiTS
+    from sb3_hits.policies import negative_critic_policy
+
+    settings = ENV_SETTINGS[env_id]
+    learner_class = {"SAC": SAC, "FastSAC": FastSAC}[learner_name]
+    env = make_vec_env(env_id, n_envs=n_envs, seed=seed)
+    policy_kwargs = {"net_arch": settings["net_arch"]}
+    per_level = settings["gradient_steps_per_level"]
+    if algo == "sac":
+        episode_length = env.get_attr("spec")[0].max_episode_steps
+        return learner_class(
+            negative_critic_policy(MultiInputPolicy),
+            env,
+            replay_buffer_class=HerReplayBuffer,
+            batch_size=settings["batch_size"],
+            # Two levels' worth of gradient steps per env step (train_freq counts vector steps of n_envs env steps).
+            gradient_steps=round(2 * per_level * TRAIN_FREQ),
+            train_freq=max(TRAIN_FREQ // n_envs, 1),
+            learning_starts=episode_length,
+            policy_kwargs=policy_kwargs,
+            seed=seed,
+        )
+    learner_kwargs = {
+        "batch_size": settings["batch_size"],
+        "gradient_steps": per_level,
+        "policy_kwargs": policy_kwargs,
+    }
+    if algo == "hits":
+        return HiTS(
+            "MultiInputPolicy",
+            env,
+            subgoal_budget=settings["budget"],
+            low_class=learner_class,
+            high_class=learner_class,
+            learner_kwargs=learner_kwargs,
+            train_freq=TRAIN_FREQ,
+            seed=seed,
+        )
+    return HAC(
+        "MultiInputPolicy",
+        env,
+        subgoal_budget=settings["budget"],
+        level_classes=[learner_class, learner_class],
+        learner_kwargs=learner_kwargs,
+        train_freq=TRAIN_FREQ,
+        seed=seed,
+    )
+
+
+def instrument(model: Any, timers: Timers) -> list[Any]:
+    """Wrap the methods whose time is reported; return the learners (levels, or the SAC model itself)."""
+    learners = list(model.levels) if hasattr(model, "levels") else [model]
+    for learner in learners:
+        timers.wrap(learner, "train", "updates")
+        timers.wrap(learner.replay_buffer, "sample", "sampling")
+    timers.wrap(model, "_level_actions" if hasattr(model, "levels") else "predict", "inference")
+    env = model.get_env()
+    timers.wrap(env, "step_async", "env")
+    timers.wrap(env, "step_wait", "env")
+    return learners
+
+
+def run_configuration(algo: str, env_id: str, learner_name: str, n_envs: int, steps: int) -> dict[str, Any]:
+    """Warm up, then time ``steps`` env steps of one configuration."""
+    import torch as th
+
+    th.set_num_threads(1)
+    model = build_model(algo, env_id, learner_name, n_envs)
+    timers = Timers()
+    learners = instrument(model, timers)
+    episode_length = model.get_env().get_attr("spec")[0].max_episode_steps
+    warmup = 2 * episode_length
+    model.learn(warmup)
+    updates_before = [learner._n_updates for learner in learners]
+    timesteps_before = model.num_timesteps
+    timers.reset()
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    total = time.perf_counter() - start
+    env_steps = model.num_timesteps - timesteps_before
+    gradient_steps = [learner._n_updates - before for learner, before in zip(learners, updates_before)]
+    seconds = dict(timers.seconds)
+    return {
+        "algo": algo,
+        "env": env_id,
+        "learner": learner_name,
+        "n_envs": n_envs,
+        "env_steps": env_steps,
+        "seconds": total,
+        "steps_per_second": env_steps / total,
+        "gradient_steps": gradient_steps,
+        "gradient_steps_per_env_step": sum(gradient_steps) / env_steps,
+        "update_ms_per_gradient_step": 1e3 * seconds.get("updates", 0.0) / max(sum(gradient_steps), 1),
+        "sampling_ms_per_gradient_step": 1e3 * seconds.get("sampling", 0.0) / max(sum(gradient_steps), 1),
+        "split": {
+            "updates": seconds.get("updates", 0.0) - seconds.get("sampling", 0.0),
+            "sampling": seconds.get("sampling", 0.0),
+            "inference": seconds.get("inference", 0.0),
+            "env": seconds.get("env", 0.0),
+            "bookkeeping": total
+            - seconds.get("updates", 0.0)
+            - seconds.get("inference", 0.0)
+            - seconds.get("env", 0.0),
+        },
+        "level_dims": [level_dims(learner) for learner in learners],
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def level_dims(learner: Any) -> dict[str, Any]:
+    """Flat observation and action sizes of a learner, and whether its critic is log-sigmoid squashed."""
+    from stable_baselines3.common.preprocessing import get_action_dim, get_flattened_obs_dim
+
+    from sb3_hits.policies import LogSigmoidCriticMixin
+
+    return {
+        "observation_dim": int(get_flattened_obs_dim(learner.observation_space)),
+        "action_dim": int(get_action_dim(learner.action_space)),
+        "negative_critic": isinstance(learner.policy, LogSigmoidCriticMixin),
+    }
+
+
+def buffer_memory(env_id: str, buffer_size: int) -> dict[str, Any]:
+    """
+    Peak RSS of a HiTS model whose two replay buffers hold ``buffer_size`` transitions each, fully committed.
+
+    NumPy allocates buffers lazily, so a fresh model's RSS says nothing; every storage array is written once
+    (as a full run would) before the RSS is read.
+    """
+    import numpy as np
+    import torch as th
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    th.set_num_threads(1)
+    rss_start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    settings = ENV_SETTINGS[env_id]
+    model = HiTS(
+        "MultiInputPolicy",
+        env_id,
+        subgoal_budget=settings["budget"],
+        learner_kwargs={"buffer_size": buffer_size, "policy_kwargs": {"net_arch": settings["net_arch"]}},
+    )
+    levels = []
+    for learner in model.levels:
+        arrays = [value for value in vars(learner.replay_buffer).values() if isinstance(value, np.ndarray)]
+        arrays += [
+            array
+            for attribute in ("observations", "next_observations")
+            for array in getattr(learner.replay_buffer, attribute).values()
+        ]
+        for array in arrays:
+            array.fill(0)
+        nbytes = sum(array.nbytes for array in arrays)
+        levels.append({"bytes_per_transition": nbytes / buffer_size, "gib": nbytes / 2**30})
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {
+        "env": env_id,
+        "buffer_size": buffer_size,
+        "levels": levels,
+        "rss_before_mb": rss_start,
+        "peak_rss_mb": peak,
+    }
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The pure-torch floor
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def floor_update(
+    observation_dim: int,
+    action_dim: int,
+    net_arch: list[int],
+    batch_size: int,
+    negative_critic: bool,
+) -> Callable[[], None]:
+    """One SAC gradient step in plain eager torch (critics, actor, target update) on fixed random tensors."""
+    import torch as th
+    from torch import nn
+    from torch.nn import functional as F
+
+    def mlp(inputs: int, outputs: int, squash: bool = False) -> nn.Sequential:
+        layers: list[nn.Module] = []
+        for width in net_arch:
+            layers += [nn.Linear(inputs, width), nn.ReLU()]
+            inputs = width
+        layers.append(nn.Linear(inputs, outputs))
+        if squash:
+            layers.append(nn.LogSigmoid())
+        return nn.Sequential(*layers)
+
+    actor = mlp(observation_dim, 2 * action_dim)
+    critics = nn.ModuleList([mlp(observation_dim + action_dim, 1, negative_critic) for _ in range(2)])
+    targets = nn.ModuleList([mlp(observation_dim + action_dim, 1, negative_critic) for _ in range(2)])
+    targets.load_state_dict(critics.state_dict())
+    actor_optimizer = th.optim.Adam(actor.parameters(), lr=3e-4, fused=True)
+    critic_optimizer = th.optim.Adam(critics.parameters(), lr=3e-4, fused=True)
+    critic_parameters, target_parameters = list(critics.parameters()), list(targets.parameters())
+    observations, next_observations = th.randn(batch_size, observation_dim), th.randn(batch_size, observation_dim)
+    actions, rewards, dones = th.rand(batch_size, action_dim) * 2 - 1, th.randn(batch_size, 1), th.zeros(batch_size, 1)
+    alpha, gamma, tau = 0.05, 0.99, 0.01
+
+    def sample_actions(observation: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        mean, log_std = actor(observation).chunk(2, dim=-1)
+        log_std = log_std.clamp(-20, 2)
+        std = log_std.exp()
+        pre_tanh = mean + std * th.randn_like(mean)
+        action = th.tanh(pre_tanh)
+        gaussian = -0.5 * ((pre_tanh - mean) / std) ** 2 - log_std - 0.5 * float(th.log(th.tensor(2 * th.pi)))
+        log_prob = gaussian.sum(-1, keepdim=True) - th.log(1 - action**2 + 1e-6).sum(-1, keepdim=True)
+        return action, log_prob
+
+    def q_values(networks: nn.ModuleList, observation: th.Tensor, action: th.Tensor) -> th.Tensor:
+        inputs = th.cat([observation, action], dim=1)
+        return th.min(networks[0](inputs), networks[1](inputs))
+
+    def step() -> None:
+        with th.no_grad():
+            next_actions, next_log_prob = sample_actions(next_observations)
+            next_q = q_values(targets, next_observations, next_actions) - alpha * next_log_prob
+            target_q = rewards + gamma * (1 - dones) * next_q
+        inputs = th.cat([observations, actions], dim=1)
+        critic_loss = 0.5 * sum(F.mse_loss(critic(inputs), target_q) for critic in critics)
+        critic_optimizer.zero_grad()
+        critic_loss.backward()  # type: ignore[union-attr]
+        critic_optimizer.step()
+        actions_pi, log_prob = sample_actions(observations)
+        actor_loss = (alpha * log_prob - q_values(critics, observations, actions_pi)).mean()
+        actor_optimizer.zero_grad()
+        actor_loss.backward()
+        actor_optimizer.step()
+        with th.no_grad():
+            th._foreach_lerp_(target_parameters, critic_parameters, tau)
+
+    return step
+
+
+def time_call(function: Callable[[], None], repeats: int = 600, rounds: int = 3) -> float:
+    """Best-of-``rounds`` mean seconds per call."""
+    for _ in range(50):
+        function()
+    best = float("inf")
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            function()
+        best = min(best, (time.perf_counter() - start) / repeats)
+    return best
+
+
+def run_floor(dims: dict[str, Any], net_arch: list[int], batch_size: int, compile_trial: bool) -> dict[str, Any]:
+    """Floor time of one level's update, eager and (optionally) compiled."""
+    import torch as th
+
+    th.set_num_threads(1)
+    step = floor_update(dims["observation_dim"], dims["action_dim"], net_arch, batch_size, dims["negative_critic"])
+    result: dict[str, Any] = {**dims, "eager_ms": 1e3 * time_call(step)}
+    if compile_trial:
+        compiled = th.compile(step)
+        start = time.perf_counter()
+        compiled()
+        result["compile_seconds"] = time.perf_counter() - start
+        result["compiled_ms"] = 1e3 * time_call(compiled)
+    return result
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Driver
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def in_child(payload: dict[str, Any]) -> dict[str, Any]:
+    """Run one configuration or floor in a fresh interpreter (own peak RSS, one thread) and parse its JSON."""
+    command = [sys.executable, __file__, "--child", json.dumps(payload)]
+    output = subprocess.run(command, check=True, capture_output=True, text=True).stdout
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def child_main(payload: dict[str, Any]) -> None:
+    if payload["kind"] == "memory":
+        result = buffer_memory(payload["env"], payload["buffer_size"])
+    elif payload["kind"] == "floor":
+        result = run_floor(payload["dims"], payload["net_arch"], payload["batch_size"], payload["compile_trial"])
+    else:
+        result = run_configuration(
+            payload["algo"], payload["env"], payload["learner"], payload["n_envs"], payload["steps"]
+        )
+    print(json.dumps(result))
+
+
+def format_split(split: dict[str, float]) -> str:
+    total = sum(split.values())
+    return " / ".join(
+        f"{100 * split[key] / total:.0f}" for key in ("updates", "sampling", "inference", "env", "bookkeeping")
+    )
+
+
+def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, Any]]], command: str) -> str:
+    lines = [
+        "# Training throughput",
+        "",
+        f"Command: `{command}`",
+        f"Machine: {platform.processor() or platform.machine()}, one torch thread per run; torch "
+        f"{__import__('torch').__version__}, stable-baselines3 {__import__('stable_baselines3').__version__}.",
+        "",
+        "Equal update work: every algorithm runs HiTS's net and batch size and the same gradient steps per env step,",
+        "counted over all levels (`grad/step`, measured). Split = % of wall-clock in updates / buffer sampling /",
+        "policy inference / env steps / the rest. `update` = ms per gradient step including sampling; `floor` = the",
+        "pure-torch update of the same size (mean over levels, weighted by each level's gradient steps).",
+        "",
+    ]
+    for env_id in ENV_SETTINGS:
+        env_runs = [run for run in runs if run["env"] == env_id]
+        if not env_runs:
+            continue
+        settings = ENV_SETTINGS[env_id]
+        lines += [
+            f"## {env_id}: net {settings['net_arch']}, batch {settings['batch_size']}, "
+            f"{settings['gradient_steps_per_level']} gradient steps per env step per level",
+            "",
+            "| algo | learner | n_envs | env steps/s | vs SAC+HER (same learner) | grad/step | update ms | "
+            "update / floor | split % | peak RSS MB |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for run in env_runs:
+            baseline = next(
+                (
+                    other
+                    for other in env_runs
+                    if other["algo"] == "sac"
+                    and other["learner"] == run["learner"]
+                    and other["n_envs"] == run["n_envs"]
+                ),
+                None,
+            )
+            ratio = f"{run['steps_per_second'] / baseline['steps_per_second']:.2f}" if baseline else "–"
+            floor_ms = weighted_floor(run, floors.get(env_id, []))
+            floor_ratio = f"{run['update_ms_per_gradient_step'] / floor_ms:.2f}" if floor_ms else "–"
+            lines.append(
+                f"| {run['algo']} | {run['learner']} | {run['n_envs']} | {run['steps_per_second']:.0f} | {ratio} | "
+                f"{run['gradient_steps_per_env_step']:.2f} | {run['update_ms_per_gradient_step']:.2f} | "
+                f"{floor_ratio} | {format_split(run['split'])} | {run['peak_rss_mb']:.0f} |"
+            )
+        lines += [
+            "",
+            "Floor per level (HiTS's levels): " + "; ".join(describe_floor(floor) for floor in floors.get(env_id, [])),
+            "",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def describe_floor(floor: dict[str, Any]) -> str:
+    text = f"obs {floor['observation_dim']}, action {floor['action_dim']}: eager {floor['eager_ms']:.2f} ms"
+    if "compiled_ms" in floor:
+        text += (
+            f", torch.compile {floor['compiled_ms']:.2f} ms ({floor['eager_ms'] / floor['compiled_ms']:.2f}× faster, "
+            f"{floor['compile_seconds']:.0f} s to compile)"
+        )
+    return text
+
+
+def weighted_floor(run: dict[str, Any], floors: list[dict[str, Any]]) -> float | None:
+    """The floor of this run's levels, weighted by each level's gradient steps (None if not measured)."""
+    by_dims = {(floor["observation_dim"], floor["action_dim"], floor["negative_critic"]): floor for floor in floors}
+    total, weight = 0.0, 0
+    for dims, gradient_steps in zip(run["level_dims"], run["gradient_steps"]):
+        floor = by_dims.get((dims["observation_dim"], dims["action_dim"], dims["negative_critic"]))
+        if floor is None:
+            return None
+        total += floor["eager_ms"] * gradient_steps
+        weight += gradient_steps
+    return total / weight if weight else None
+
+
+def report_memory(env_id: str, buffer_size: int) -> None:
+    """Measure HiTS's replay-buffer memory and write ``benchmarks/results/memory.md``."""
+    result = in_child({"kind": "memory", "env": env_id, "buffer_size": buffer_size})
+    lines = [
+        "# Replay-buffer memory",
+        "",
+        "Command: `python benchmarks/throughput.py --memory`",
+        "",
+        f"HiTS on {env_id}, both levels' buffers sized {buffer_size:,} transitions (a {buffer_size:.0e}-step run "
+        "never drops a lower-level transition), every storage array written once:",
+        "",
+        "| level | bytes per transition | buffer GiB |",
+        "|---|---|---|",
+    ]
+    lines += [
+        f"| {level} | {entry['bytes_per_transition']:.0f} | {entry['gib']:.2f} |"
+        for level, entry in enumerate(result["levels"])
+    ]
+    lines += [
+        "",
+        f"Peak RSS of the process: {result['peak_rss_mb'] / 1024:.2f} GiB (interpreter, torch and env before the "
+        f"buffers: {result['rss_before_mb'] / 1024:.2f} GiB).",
+        "",
+    ]
+    (RESULTS / "memory.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=list(ENV_SETTINGS), choices=list(ENV_SETTINGS))
+    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    parser.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=LEARNERS)
+    parser.add_argument("--n-envs", nargs="+", type=int, default=[1, 4])
+    parser.add_argument("--steps", type=int, default=3000, help="timed env steps per configuration")
+    parser.add_argument("--compile-trial", action="store_true", help="also time a torch.compile'd floor update")
+    parser.add_argument("--memory", action="store_true", help="only measure RSS with 5e6-transition buffers")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        child_main(json.loads(args.child))
+        return
+    if args.memory:
+        report_memory("Platforms-v1", 5_000_000)
+        return
+    command = "python benchmarks/throughput.py " + " ".join(sys.argv[1:])
+    runs: list[dict[str, Any]] = []
+    floors: dict[str, list[dict[str, Any]]] = {}
+    for env_id in args.envs:
+        settings = ENV_SETTINGS[env_id]
+        for algo in args.algos:
+            for learner in args.learners:
+                for n_envs in args.n_envs:
+                    payload = {"kind": "run", "algo": algo, "env": env_id, "learner": learner, "n_envs": n_envs}
+                    run = in_child({**payload, "steps": args.steps})
+                    runs.append(run)
+                    print(
+                        f"{env_id} {algo:4s} {learner:7s} n_envs={n_envs}: {run['steps_per_second']:6.1f} env steps/s, "
+                        f"{run['gradient_steps_per_env_step']:.2f} grad/step, {run['update_ms_per_gradient_step']:.2f} "
+                        f"ms/update (sampling {run['sampling_ms_per_gradient_step']:.2f}), "
+                        f"split {format_split(run['split'])}, peak RSS {run['peak_rss_mb']:.0f} MB",
+                        flush=True,
+                    )
+        hits_dims = next((run["level_dims"] for run in runs if run["env"] == env_id and run["algo"] == "hits"), [])
+        other_dims = [dims for run in runs if run["env"] == env_id for dims in run["level_dims"]]
+        unique_dims = list({json.dumps(dims, sort_keys=True): dims for dims in hits_dims + other_dims}.values())
+        floors[env_id] = []
+        for dims in unique_dims:
+            floor = in_child(
+                {
+                    "kind": "floor",
+                    "dims": dims,
+                    "net_arch": settings["net_arch"],
+                    "batch_size": settings["batch_size"],
+                    "compile_trial": args.compile_trial,
+                }
+            )
+            floors[env_id].append(floor)
+            print(f"{env_id} floor {describe_floor(floor)}", flush=True)
+    report = write_report(runs, floors, command)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "throughput.md").write_text(report)
+    (RESULTS / "throughput.json").write_text(json.dumps({"command": command, "runs": runs, "floors": floors}, indent=1))
+    print(report)
+
+
+if __name__ == "__main__":
+    main()

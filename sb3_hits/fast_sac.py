@@ -1,0 +1,154 @@
+"""SB3's SAC with a leaner update loop: the same losses in the same order, less per-step overhead."""
+
+from __future__ import annotations
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch.nn import functional as F
+
+
+class ConcatExtractor(BaseFeaturesExtractor):
+    """
+    Dict observations of flat Box spaces, concatenated in key order.
+
+    The same features as SB3's :class:`~stable_baselines3.common.torch_layers.CombinedExtractor` gives such
+    spaces (no parameters, identical output), without one ``Flatten`` module call per key.
+
+    :param observation_space: a Dict of 1-D Box spaces
+    """
+
+    def __init__(self, observation_space: spaces.Dict) -> None:
+        if not is_flat_box_dict(observation_space):
+            raise ValueError(
+                f"ConcatExtractor needs a Dict of 1-D Box spaces, got {observation_space}; use SB3's "
+                "CombinedExtractor for images or nested spaces."
+            )
+        features_dim = sum(int(space.shape[0]) for space in observation_space.spaces.values())  # type: ignore[index]
+        super().__init__(observation_space, features_dim=features_dim)
+        self.keys = list(observation_space.spaces)
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:  # type: ignore[override]
+        return th.cat([observations[key] for key in self.keys], dim=1)
+
+
+def is_flat_box_dict(observation_space: spaces.Space) -> bool:
+    """Whether ``observation_space`` is a Dict whose entries are all 1-D Box spaces."""
+    return isinstance(observation_space, spaces.Dict) and all(
+        isinstance(space, spaces.Box) and len(space.shape) == 1 for space in observation_space.spaces.values()
+    )
+
+
+class FastSAC(SAC):
+    """
+    Soft Actor-Critic with the update loop of SB3's :class:`~stable_baselines3.SAC`, made cheaper per step.
+
+    Small networks on a CPU spend more time in Python and per-tensor dispatch than in arithmetic; this class
+    removes what does not change the update:
+
+    - Adam with ``fused=True`` (one kernel for all parameters instead of a Python loop per tensor), unless
+      ``policy_kwargs["optimizer_kwargs"]`` says otherwise;
+    - target networks updated with one ``_foreach_lerp_`` over cached parameter lists (SB3 walks the module
+      tree and runs two ops per tensor on every update);
+    - Dict observations of flat Box spaces go through :class:`ConcatExtractor` (same features as SB3's
+      ``CombinedExtractor``);
+    - argument validation of ``torch.distributions`` is off inside the update loop;
+    - losses are logged from one stacked tensor per call instead of one ``.item()`` per step.
+
+    The losses, their order, the sampling and the random draws are SB3's, so with ``fused=False`` a seeded
+    update matches SB3's SAC up to float rounding of the target update (tested). Every SB3 SAC argument is
+    accepted; saved models load with either class.
+    """
+
+    def _setup_model(self) -> None:
+        self.policy_kwargs = dict(self.policy_kwargs)
+        optimizer_class = self.policy_kwargs.get("optimizer_class", th.optim.Adam)
+        if optimizer_class is th.optim.Adam and self.device.type == "cpu":
+            self.policy_kwargs["optimizer_kwargs"] = {"fused": True, **self.policy_kwargs.get("optimizer_kwargs", {})}
+        if "features_extractor_class" not in self.policy_kwargs and is_flat_box_dict(self.observation_space):
+            self.policy_kwargs["features_extractor_class"] = ConcatExtractor
+        super()._setup_model()
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.ent_coef_optimizer is not None:
+            optimizers += [self.ent_coef_optimizer]
+        self._update_learning_rate(optimizers)
+
+        critic_parameters = list(self.critic.parameters())
+        target_parameters = list(self.critic_target.parameters())
+        losses: dict[str, list[th.Tensor]] = {"ent_coef": [], "actor_loss": [], "critic_loss": [], "ent_coef_loss": []}
+        validate_args = th.distributions.Distribution._validate_args
+        th.distributions.Distribution.set_default_validate_args(False)
+        try:
+            for gradient_step in range(gradient_steps):
+                self._gradient_step(batch_size, losses)
+                if gradient_step % self.target_update_interval == 0:
+                    self._update_targets(critic_parameters, target_parameters)
+        finally:
+            th.distributions.Distribution.set_default_validate_args(validate_args)
+        self._n_updates += gradient_steps
+        self._record_losses(losses)
+
+    def _gradient_step(self, batch_size: int, losses: dict[str, list[th.Tensor]]) -> None:
+        """One SAC update of the entropy coefficient, the critics and the actor (SB3's order)."""
+        replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+        discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+        if self.use_sde:
+            self.actor.reset_noise()
+        actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
+        log_prob = log_prob.reshape(-1, 1)
+
+        if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
+            ent_coef = th.exp(self.log_ent_coef.detach())
+            assert isinstance(self.target_entropy, float)
+            ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+            losses["ent_coef_loss"].append(ent_coef_loss.detach())
+            self.ent_coef_optimizer.zero_grad()
+            ent_coef_loss.backward()
+            self.ent_coef_optimizer.step()
+        else:
+            ent_coef = self.ent_coef_tensor
+        losses["ent_coef"].append(ent_coef.reshape(()))
+
+        with th.no_grad():
+            next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
+            next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
+            next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
+            next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
+            target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
+
+        current_q_values = self.critic(replay_data.observations, replay_data.actions)
+        critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
+        assert isinstance(critic_loss, th.Tensor)
+        losses["critic_loss"].append(critic_loss.detach())
+        self.critic.optimizer.zero_grad()
+        critic_loss.backward()
+        self.critic.optimizer.step()
+
+        q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
+        min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
+        actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
+        losses["actor_loss"].append(actor_loss.detach())
+        self.actor.optimizer.zero_grad()
+        actor_loss.backward()
+        self.actor.optimizer.step()
+
+    @th.no_grad()
+    def _update_targets(self, critic_parameters: list[th.Tensor], target_parameters: list[th.Tensor]) -> None:
+        """Polyak averaging ``target ← (1 − τ) target + τ online``, one fused op for all tensors."""
+        th._foreach_lerp_(target_parameters, critic_parameters, self.tau)
+        # Batch-norm running statistics are copied, as SB3 does (GH issue #996).
+        for statistic, target_statistic in zip(self.batch_norm_stats, self.batch_norm_stats_target):
+            target_statistic.copy_(statistic)
+
+    def _record_losses(self, losses: dict[str, list[th.Tensor]]) -> None:
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, values in losses.items():
+            if values:
+                self.logger.record(f"train/{key}", float(th.stack(values).mean()))
+
+
+__all__ = ["ConcatExtractor", "FastSAC", "is_flat_box_dict"]

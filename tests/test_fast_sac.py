@@ -1,0 +1,82 @@
+"""FastSAC: SB3's SAC update with less overhead, same results."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.torch_layers import CombinedExtractor
+
+import sb3_hits_envs  # noqa: F401
+from sb3_hits import HiTS
+from sb3_hits.fast_sac import ConcatExtractor, FastSAC
+
+
+def _trained(algorithm_class: type[SAC], **kwargs: object) -> SAC:
+    model = algorithm_class(
+        "MultiInputPolicy",
+        gym.make("MomentumGate-v1"),
+        learning_starts=200,
+        batch_size=64,
+        policy_kwargs={"net_arch": [16, 16], **kwargs.pop("policy_kwargs", {})},  # type: ignore[dict-item]
+        seed=3,
+        **kwargs,  # type: ignore[arg-type]
+    )
+    return model.learn(300)
+
+
+def _parameters(model: SAC) -> list[np.ndarray]:
+    modules = (model.actor, model.critic, model.critic_target)
+    return [parameter.detach().numpy().copy() for module in modules for parameter in module.parameters()]
+
+
+@pytest.mark.parametrize("ent_coef", ["auto", 0.1])
+def test_same_updates_as_sb3_sac(ent_coef: object) -> None:
+    reference = _trained(SAC, ent_coef=ent_coef)
+    # Unfused Adam: the only remaining difference is the rounding of the target update.
+    fast = _trained(FastSAC, ent_coef=ent_coef, policy_kwargs={"optimizer_kwargs": {"fused": False}})
+    assert reference._n_updates == fast._n_updates == 100
+    for expected, actual in zip(_parameters(reference), _parameters(fast)):
+        np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-5)
+    assert not np.allclose(_parameters(reference)[0], _parameters(_trained(SAC, ent_coef=ent_coef, tau=0.5))[0])
+
+
+def test_fused_adam_tracks_sb3_sac() -> None:
+    reference, fast = _trained(SAC), _trained(FastSAC)
+    assert fast.actor.optimizer.defaults["fused"] is True
+    for expected, actual in zip(_parameters(reference), _parameters(fast)):
+        np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-4)
+
+
+def test_concat_extractor_matches_combined_extractor() -> None:
+    space = spaces.Dict({"b": spaces.Box(-1, 1, (2,)), "a": spaces.Box(-1, 1, (3,)), "c": spaces.Box(-1, 1, (1,))})
+    observation = {key: th.as_tensor(np.stack([sub.sample() for _ in range(4)])) for key, sub in space.spaces.items()}
+    extractor = ConcatExtractor(space)
+    assert extractor.features_dim == 6
+    th.testing.assert_close(extractor(observation), CombinedExtractor(space)(observation))
+    with pytest.raises(ValueError, match="1-D Box"):
+        ConcatExtractor(spaces.Dict({"image": spaces.Box(0, 255, (8, 8, 3), dtype=np.uint8)}))
+
+
+def test_defaults_leave_user_choices_alone() -> None:
+    model = FastSAC(
+        "MultiInputPolicy",
+        gym.make("MomentumGate-v1"),
+        policy_kwargs={"features_extractor_class": CombinedExtractor, "optimizer_kwargs": {"fused": False}},
+    )
+    assert isinstance(model.actor.features_extractor, CombinedExtractor)
+    assert model.actor.optimizer.defaults["fused"] is False
+
+
+def test_hits_levels_are_fast_sac_and_reload(tmp_path) -> None:
+    model = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50, seed=0)
+    assert all(type(level) is FastSAC for level in model.levels)
+    model.learn(300)
+    model.save(tmp_path / "model")
+    loaded = HiTS.load(tmp_path / "model", env=gym.make("MomentumGate-v1"))
+    assert all(type(level) is FastSAC for level in loaded.levels)
+    for expected, actual in zip(_parameters(model.levels[0]), _parameters(loaded.levels[0])):
+        np.testing.assert_array_equal(actual, expected)
