@@ -311,6 +311,35 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
         )
 
+    def sample_batches(
+        self, n_batches: int, batch_size: int, env: VecNormalize | None = None
+    ) -> list[DictReplayBufferSamples]:
+        """
+        ``n_batches`` independent batches from one call of :meth:`sample` (the same distribution as calling it
+        ``n_batches`` times: every entry is drawn independently), so that NumPy's per-call overhead is paid once.
+
+        :param n_batches: number of batches
+        :param batch_size: transitions per batch
+        :param env: VecNormalize to normalize observations (as in SB3)
+        :return: the batches, views of one sample
+        """
+        samples = self.sample(n_batches * batch_size, env)
+        observations = {key: value.split(batch_size) for key, value in samples.observations.items()}
+        next_observations = {key: value.split(batch_size) for key, value in samples.next_observations.items()}
+        actions, dones, rewards = (
+            tensor.split(batch_size) for tensor in (samples.actions, samples.dones, samples.rewards)
+        )
+        return [
+            DictReplayBufferSamples(
+                observations={key: value[batch] for key, value in observations.items()},
+                actions=actions[batch],
+                next_observations={key: value[batch] for key, value in next_observations.items()},
+                dones=dones[batch],
+                rewards=rewards[batch],
+            )
+            for batch in range(n_batches)
+        ]
+
     def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
         Choose, for HER's share of the batch, the transition whose achieved goal becomes the new goal.

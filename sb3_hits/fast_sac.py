@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from torch.nn import functional as F
+
+# Batches drawn per buffer call when the buffer offers `sample_batches` (bounds the memory of one draw).
+SAMPLE_CHUNK = 64
 
 
 class ConcatExtractor(BaseFeaturesExtractor):
@@ -53,10 +59,12 @@ class FastSAC(SAC):
       tree and runs two ops per tensor on every update);
     - Dict observations of flat Box spaces go through :class:`ConcatExtractor` (same features as SB3's
       ``CombinedExtractor``);
+    - replay buffers with a ``sample_batches(n_batches, batch_size)`` method (the hierarchical buffer) are
+      sampled for up to 64 gradient steps at once: independent batches, NumPy's overhead paid once;
     - argument validation of ``torch.distributions`` is off inside the update loop;
     - losses are logged from one stacked tensor per call instead of one ``.item()`` per step.
 
-    The losses, their order, the sampling and the random draws are SB3's, so with ``fused=False`` a seeded
+    The losses, their order and their random draws are SB3's, so with ``fused=False`` and SB3's buffers a seeded
     update matches SB3's SAC up to float rounding of the target update (tested). Every SB3 SAC argument is
     accepted; saved models load with either class.
     """
@@ -83,8 +91,8 @@ class FastSAC(SAC):
         validate_args = th.distributions.Distribution._validate_args
         th.distributions.Distribution.set_default_validate_args(False)
         try:
-            for gradient_step in range(gradient_steps):
-                self._gradient_step(batch_size, losses)
+            for gradient_step, replay_data in enumerate(self._replay_batches(gradient_steps, batch_size)):
+                self._gradient_step(replay_data, losses)
                 if gradient_step % self.target_update_interval == 0:
                     self._update_targets(critic_parameters, target_parameters)
         finally:
@@ -92,9 +100,24 @@ class FastSAC(SAC):
         self._n_updates += gradient_steps
         self._record_losses(losses)
 
-    def _gradient_step(self, batch_size: int, losses: dict[str, list[th.Tensor]]) -> None:
+    def _replay_batches(
+        self, gradient_steps: int, batch_size: int
+    ) -> Iterator[ReplayBufferSamples | DictReplayBufferSamples]:
+        """One replay batch per gradient step, drawn in chunks where the buffer can."""
+        buffer = self.replay_buffer
+        assert buffer is not None
+        if not hasattr(buffer, "sample_batches"):
+            for _ in range(gradient_steps):
+                yield buffer.sample(batch_size, env=self._vec_normalize_env)
+            return
+        for first in range(0, gradient_steps, SAMPLE_CHUNK):
+            n_batches = min(SAMPLE_CHUNK, gradient_steps - first)
+            yield from buffer.sample_batches(n_batches, batch_size, env=self._vec_normalize_env)
+
+    def _gradient_step(
+        self, replay_data: ReplayBufferSamples | DictReplayBufferSamples, losses: dict[str, list[th.Tensor]]
+    ) -> None:
         """One SAC update of the entropy coefficient, the critics and the actor (SB3's order)."""
-        replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
         discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
         if self.use_sde:
             self.actor.reset_noise()

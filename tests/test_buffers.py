@@ -249,3 +249,24 @@ def test_goal_filter_restricts_hindsight_goals():
     # Only achieved goals 3 and 4 pass; the last transition has no later one and keeps its goal 5.
     pairs = {(k, float(g)) for k, g in zip(index, goals)}
     assert pairs == {(0, 3.0), (0, 4.0), (1, 3.0), (1, 4.0), (2, 4.0), (3, 5.0)}
+
+
+def test_sample_batches_are_one_sample_split_in_order():
+    buffer = make_timed_buffer(n_sampled_goal=3)
+    add_segment(buffer, np.array([0.2, 0.5, 0.9, 0.7]), delta_t=4.0)
+    add_segment(buffer, np.array([0.1, 0.3]), delta_t=2.0)
+    np.random.seed(5)
+    whole = buffer.sample(12)
+    np.random.seed(5)
+    batches = buffer.sample_batches(3, 4)
+    assert len(batches) == 3
+    for index, batch in enumerate(batches):
+        rows = slice(4 * index, 4 * index + 4)
+        for key in whole.observations:
+            np.testing.assert_array_equal(batch.observations[key].numpy(), whole.observations[key].numpy()[rows])
+            np.testing.assert_array_equal(
+                batch.next_observations[key].numpy(), whole.next_observations[key].numpy()[rows]
+            )
+        for field in ("actions", "rewards", "dones"):
+            assert getattr(batch, field).shape == (4, 1)
+            np.testing.assert_array_equal(getattr(batch, field).numpy(), getattr(whole, field).numpy()[rows])
