@@ -11,8 +11,10 @@ again with the same arguments, a run continues where its last checkpoint stopped
 is lost). Models and RNG states are committed under ``benchmarks/results/<env>/checkpoints/``; replay buffers stay
 in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers and
 says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/``
-(``--hyperparams`` to choose another file). ``report`` reads every run's CSV under ``benchmarks/results/<env>/``
-and writes a learning-curve plot (mean ± std over seeds) and a markdown table.
+(``--hyperparams`` to choose another file). New runs train every level with :class:`~sb3_hits.FastSAC`
+(``--learner SAC`` for SB3's own; ``--tag`` names such a variant ``<algo>-<tag>_seed<k>``). ``report`` reads
+every run's CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds) and a
+markdown table.
 """
 
 from __future__ import annotations
@@ -165,16 +167,18 @@ def save_checkpoint(model: Any, folder: pathlib.Path) -> None:
     staging.rename(folder)
 
 
-def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path) -> Any:
-    """Restore a model, its replay buffers and the RNG states."""
+def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path, learner: str) -> Any:
+    """Restore a model (SAC+HER as the ``learner`` class it was trained with), its replay buffers and RNG states."""
     import gymnasium as gym
     import torch as th
+    from stable_baselines3 import SAC
 
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, FastSAC, HiTS
 
-    # FastSAC loads models saved by SB3's SAC as well (same networks and optimizers).
-    model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": FastSAC}[algo]
+    # The hierarchies' zips name their levels' classes; a SAC+HER zip is loaded by the class it ran with.
+    sac_class = {"FastSAC": FastSAC, "SAC": SAC}[learner]
+    model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": sac_class}[algo]
     model = model_class.load(folder / "model.zip", env=gym.make(env_id))
     buffers = buffer_path(folder)
     if buffers.exists():
@@ -201,7 +205,9 @@ def run_seed(job: dict[str, Any]) -> str:
     folder, csv_path = run_paths(algo, env_id, seed, job.get("tag", ""))
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     if (folder / "model.zip").exists():
-        model = load_checkpoint(algo, env_id, folder)
+        # Runs recorded before FastSAC existed ran on SB3's SAC.
+        learner = json.loads(csv_path.with_suffix(".json").read_text()).get("learner", "SAC")
+        model = load_checkpoint(algo, env_id, folder, learner)
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
         settings = load_settings(algo, env_id, job.get("hyperparams"))
@@ -262,6 +268,12 @@ def read_runs(env_id: str) -> dict[str, dict[int, list[dict[str, float]]]]:
     return runs
 
 
+def run_learner(env_id: str, algo: str, seed: int) -> str:
+    """The learner class a run trains its levels with (runs recorded before FastSAC existed used SB3's SAC)."""
+    record = RESULTS / env_id / f"{algo}_seed{seed}.json"
+    return json.loads(record.read_text()).get("learner", "SAC") if record.exists() else "?"
+
+
 def report(env_id: str) -> None:
     """Write ``benchmarks/results/<env>/curves.png`` and ``table.md`` from the runs' CSVs."""
     import matplotlib
@@ -277,8 +289,8 @@ def report(env_id: str) -> None:
     table = [
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
         "",
-        "| algo | seeds | steps reached (per seed) | final mean ± std | wall-clock per 1e5 steps |",
-        "|---|---|---|---|---|",
+        "| algo | seeds | learner | steps reached (per seed) | final mean ± std | wall-clock per 1e5 steps |",
+        "|---|---|---|---|---|---|",
     ]
     for algo, seeds in sorted(runs.items()):
         common = min(len(rows) for rows in seeds.values())
@@ -289,8 +301,9 @@ def report(env_id: str) -> None:
         axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
         reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
         per_1e5 = np.mean([rows[-1]["wall_seconds"] / rows[-1]["steps"] * 1e5 / 60 for rows in seeds.values()])
+        learners = ", ".join(run_learner(env_id, algo, seed) for seed in seeds)
         table.append(
-            f"| {algo} | {len(seeds)} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
+            f"| {algo} | {len(seeds)} | {learners} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
             f"| {per_1e5:.1f} min |"
         )
     commands = sorted(json.loads(path.read_text())["command"] for path in (RESULTS / env_id).glob("*_seed*.json"))

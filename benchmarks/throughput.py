@@ -35,10 +35,23 @@ from typing import Any
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 
-# HiTS's paper settings per env (SPEC §5); the other algorithms get the same update work.
+# HiTS's paper settings per env (SPEC §5): net, batch, update ratio and a fixed entropy coefficient (its lower
+# level's); the other algorithms get the same update work.
 ENV_SETTINGS: dict[str, dict[str, Any]] = {
-    "Drawbridge-v1": {"net_arch": [32, 32], "batch_size": 256, "gradient_steps_per_level": 1.0, "budget": 5},
-    "Platforms-v1": {"net_arch": [32, 32], "batch_size": 512, "gradient_steps_per_level": 0.5, "budget": 10},
+    "Drawbridge-v1": {
+        "net_arch": [32, 32],
+        "batch_size": 256,
+        "gradient_steps_per_level": 1.0,
+        "budget": 5,
+        "ent_coef": 0.0541,
+    },
+    "Platforms-v1": {
+        "net_arch": [32, 32],
+        "batch_size": 512,
+        "gradient_steps_per_level": 0.5,
+        "budget": 10,
+        "ent_coef": 0.00419,
+    },
 }
 ALGOS = ("hits", "hac", "sac")
 # Every algorithm trains every TRAIN_FREQ env steps, so that a timed window holds all the updates of its steps
@@ -104,12 +117,14 @@ def build_model(algo: str, env_id: str, learner_name: str, n_envs: int, seed: in
             gradient_steps=round(2 * per_level * TRAIN_FREQ),
             train_freq=max(TRAIN_FREQ // n_envs, 1),
             learning_starts=episode_length,
+            ent_coef=settings["ent_coef"],
             policy_kwargs=policy_kwargs,
             seed=seed,
         )
     learner_kwargs = {
         "batch_size": settings["batch_size"],
         "gradient_steps": per_level,
+        "ent_coef": settings["ent_coef"],
         "policy_kwargs": policy_kwargs,
     }
     if algo == "hits":

@@ -53,8 +53,8 @@ class FastSAC(SAC):
     Small networks on a CPU spend more time in Python and per-tensor dispatch than in arithmetic; this class
     removes what does not change the update:
 
-    - Adam with ``fused=True`` (one kernel for all parameters instead of a Python loop per tensor), unless
-      ``policy_kwargs["optimizer_kwargs"]`` says otherwise;
+    - Adam with ``fused=True`` (one kernel for all parameters instead of a Python loop per tensor) for the actor,
+      the critics (unless ``policy_kwargs["optimizer_kwargs"]`` says otherwise) and the entropy coefficient;
     - target networks updated with one ``_foreach_lerp_`` over cached parameter lists (SB3 walks the module
       tree and runs two ops per tensor on every update);
     - Dict observations of flat Box spaces go through :class:`ConcatExtractor` (same features as SB3's
@@ -77,6 +77,10 @@ class FastSAC(SAC):
         if "features_extractor_class" not in self.policy_kwargs and is_flat_box_dict(self.observation_space):
             self.policy_kwargs["features_extractor_class"] = ConcatExtractor
         super()._setup_model()
+        fused = self.policy_kwargs.get("optimizer_kwargs", {}).get("fused", False)
+        if self.ent_coef_optimizer is not None and fused:
+            # SB3's entropy optimizer is a one-tensor Adam: fused, it is one kernel instead of a dozen ops.
+            self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1), fused=True)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
