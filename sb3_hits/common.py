@@ -466,16 +466,22 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         raise NotImplementedError
 
     def _train_levels(self, env_steps: int) -> None:
-        """Give every level ``gradient_steps · env_steps`` more gradient steps (fractions carried over)."""
+        """
+        Give every level ``gradient_steps · env_steps`` more gradient steps (fractions carried over).
+
+        Steps taken before ``learning_starts`` or while a level has nothing to sample earn no gradient steps, as in
+        the original: banking them would spend a whole episode's worth of updates on a level's first few
+        transitions.
+        """
         for learner in self.levels:
             learner._gradient_step_credit += learner._hierarchy_gradient_steps * env_steps  # type: ignore[attr-defined]
-            if self.num_timesteps < learner._hierarchy_learning_starts:  # type: ignore[attr-defined]
-                learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
-                continue
             buffer = learner.replay_buffer
             assert isinstance(buffer, HierarchicalReplayBuffer)
+            if self.num_timesteps < learner._hierarchy_learning_starts or buffer.n_sampleable == 0:  # type: ignore[attr-defined]
+                learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
+                continue
             gradient_steps = int(learner._gradient_step_credit)  # type: ignore[attr-defined]
-            if gradient_steps == 0 or buffer.n_sampleable == 0:
+            if gradient_steps == 0:
                 continue
             learner._gradient_step_credit -= gradient_steps  # type: ignore[attr-defined]
             learner._current_progress_remaining = self._current_progress_remaining

@@ -270,6 +270,20 @@ def test_other_learner_classes_per_level(high_class, low_class):
     assert isinstance(critic_output, __import__("torch").nn.LogSigmoid)
 
 
+def test_no_gradient_steps_are_banked_while_a_level_has_nothing_to_sample():
+    model = HiTS(
+        "MultiInputPolicy",
+        make_gate_env(),
+        subgoal_budget=2,
+        seed=0,
+        learner_kwargs=dict(batch_size=16, gradient_steps=1.0, policy_kwargs=dict(net_arch=[8])),
+    )
+    # 500 env steps before anything was stored earn nothing (banked, they would all go to the first transitions).
+    model._train_levels(500)
+    assert [level._gradient_step_credit for level in model.levels] == [0.0, 0.0]
+    assert [level._n_updates for level in model.levels] == [0, 0]
+
+
 def test_learning_starts_shorter_than_an_episode_does_not_crash():
     model = HiTS(
         "MultiInputPolicy",
