@@ -116,7 +116,8 @@ def build_model(algo: str, env_id: str, learner_name: str, n_envs: int, seed: in
             # Two levels' worth of gradient steps per env step (train_freq counts vector steps of n_envs env steps).
             gradient_steps=round(2 * per_level * TRAIN_FREQ),
             train_freq=max(TRAIN_FREQ // n_envs, 1),
-            learning_starts=episode_length,
+            # SB3's HER buffer samples only after an episode ended; learning_starts counts the steps of all envs.
+            learning_starts=episode_length * n_envs,
             ent_coef=settings["ent_coef"],
             policy_kwargs=policy_kwargs,
             seed=seed,
@@ -171,7 +172,8 @@ def run_configuration(algo: str, env_id: str, learner_name: str, n_envs: int, st
     timers = Timers()
     learners = instrument(model, timers)
     episode_length = model.get_env().get_attr("spec")[0].max_episode_steps
-    warmup = 2 * episode_length
+    # Every env finishes an episode (SB3's HER buffer and HAC's top level need one) and the levels train a while.
+    warmup = episode_length * n_envs + 1000
     model.learn(warmup)
     updates_before = [learner._n_updates for learner in learners]
     timesteps_before = model.num_timesteps
@@ -530,7 +532,11 @@ def main() -> None:
             for learner in args.learners:
                 for n_envs in args.n_envs:
                     payload = {"kind": "run", "algo": algo, "env": env_id, "learner": learner, "n_envs": n_envs}
-                    run = in_child({**payload, "steps": args.steps})
+                    try:
+                        run = in_child({**payload, "steps": args.steps})
+                    except subprocess.CalledProcessError as error:
+                        print(f"{payload} failed:\n{error.stderr[-2000:]}", flush=True)
+                        continue
                     runs.append(run)
                     print(
                         f"{env_id} {algo:4s} {learner:7s} n_envs={n_envs}: {run['steps_per_second']:6.1f} env steps/s, "
