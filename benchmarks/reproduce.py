@@ -40,6 +40,15 @@ HYPERPARAMS = ROOT / "rl_zoo_hyperparams"
 # Envs whose objective is the return (the paper's Drawbridge and Ball in cup); the others report success.
 RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
 CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
+# The paper's Fig. 4 (mean over ~30 seeds; SPEC §4): {env: (steps, {algo: value})}.
+PAPER = {
+    "Platforms-v1": (5e6, {"hits": 0.86, "hac": 0.40, "hac_time": 0.03, "sac": 0.0}),
+    "Drawbridge-v1": (5e5, {"hits": -745, "hac": -920, "sac": -865}),
+    "Tennis2D-v1": (2e7, {"hits": 0.36, "hac": 0.01, "sac": 0.11}),
+    "PendulumHAC-v1": (1.5e5, {"hits": 0.95, "hac": 0.9, "sac": 0.0}),
+    "UR5Reacher-v1": (1.5e5, {"hits": 1.0, "hac": 1.0, "sac": 1.0}),
+    "AntFourRooms-v1": (1.2e6, {"hits": 0.92, "hac": 0.95, "sac": 0.32}),
+}
 
 
 def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> dict[str, Any]:
@@ -289,8 +298,9 @@ def report(env_id: str) -> None:
     table = [
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
         "",
-        "| algo | seeds | learner | steps reached (per seed) | final mean ± std | wall-clock per 1e5 steps |",
-        "|---|---|---|---|---|---|",
+        "| algo | seeds | learner | steps reached (per seed) | mean ± std at the last common evaluation | "
+        "mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for algo, seeds in sorted(runs.items()):
         common = min(len(rows) for rows in seeds.values())
@@ -300,11 +310,15 @@ def report(env_id: str) -> None:
         axis.plot(steps, mean, label=f"{algo} ({len(seeds)} seeds)")
         axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
         reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
-        per_1e5 = np.mean([rows[-1]["wall_seconds"] / rows[-1]["steps"] * 1e5 / 60 for rows in seeds.values()])
+        per_1e5 = ", ".join(f"{rows[-1]['wall_seconds'] / rows[-1]['steps'] * 1e5 / 60:.1f}" for rows in seeds.values())
         learners = ", ".join(run_learner(env_id, algo, seed) for seed in seeds)
+        recent = ", ".join(f"{np.mean([row[metric] for row in rows[-5:]]):.3f}" for rows in seeds.values())
+        paper_steps, paper_values = PAPER.get(env_id, (None, {}))
+        base_algo = algo.split("-")[0]
+        paper = f"{paper_values[base_algo]} at {paper_steps:.1e}" if base_algo in paper_values else "–"
         table.append(
             f"| {algo} | {len(seeds)} | {learners} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
-            f"| {per_1e5:.1f} min |"
+            f"| {recent} | {paper} | {per_1e5} min |"
         )
     commands = sorted(json.loads(path.read_text())["command"] for path in (RESULTS / env_id).glob("*_seed*.json"))
     table += [

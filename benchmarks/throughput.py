@@ -3,7 +3,8 @@ Training throughput of HiTS, HAC and SAC+HER at equal update work, against a pur
 
     python benchmarks/throughput.py                      # Drawbridge and Platforms, n_envs 1 and 4 (~20 min)
     python benchmarks/throughput.py --envs Drawbridge-v1 --n-envs 1 --steps 2000
-    python benchmarks/throughput.py --compile-trial      # also time a torch.compile'd update (~2 min compiling)
+    python benchmarks/throughput.py --envs Drawbridge-v1 --algos hits --learners FastSAC --n-envs 1 \
+        --compile-trial --output throughput_compile    # also a torch.compile'd floor update (~1 min per level)
     python benchmarks/throughput.py --memory             # RSS of HiTS on Platforms with 5e6-transition buffers
 
 Every configuration runs in its own process with one torch thread (peak RSS is per configuration). All three
@@ -15,7 +16,8 @@ policy inference, env steps and the rest (bookkeeping: hindsight relabeling at e
 
 The floor is a SAC update written directly in eager torch with the same networks and batch size (fused Adam,
 fused target update, tensors already in memory): what one gradient step costs without any framework around it.
-Results go to ``benchmarks/results/throughput.md`` (table) and ``throughput.json`` (all figures).
+Results go to ``benchmarks/results/<output>.md`` (table) and ``<output>.json`` (all figures; ``--output``,
+default ``throughput``).
 """
 
 from __future__ import annotations
@@ -514,6 +516,7 @@ def main() -> None:
     parser.add_argument("--n-envs", nargs="+", type=int, default=[1, 4])
     parser.add_argument("--steps", type=int, default=3000, help="timed env steps per configuration")
     parser.add_argument("--compile-trial", action="store_true", help="also time a torch.compile'd floor update")
+    parser.add_argument("--output", default="throughput", help="results file stem under benchmarks/results/")
     parser.add_argument("--memory", action="store_true", help="only measure RSS with 5e6-transition buffers")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -563,8 +566,9 @@ def main() -> None:
             print(f"{env_id} floor {describe_floor(floor)}", flush=True)
     report = write_report(runs, floors, command)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "throughput.md").write_text(report)
-    (RESULTS / "throughput.json").write_text(json.dumps({"command": command, "runs": runs, "floors": floors}, indent=1))
+    (RESULTS / f"{args.output}.md").write_text(report)
+    results = {"command": command, "runs": runs, "floors": floors}
+    (RESULTS / f"{args.output}.json").write_text(json.dumps(results, indent=1))
     print(report)
 
 
