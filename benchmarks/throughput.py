@@ -281,8 +281,9 @@ def floor_update(
     net_arch: list[int],
     batch_size: int,
     negative_critic: bool,
+    compiled: bool = False,
 ) -> Callable[[], None]:
-    """One SAC gradient step in plain eager torch (critics, actor, target update) on fixed random tensors."""
+    """One SAC gradient step in plain torch (critics, actor, target update) on fixed random tensors."""
     import torch as th
     from torch import nn
     from torch.nn import functional as F
@@ -322,21 +323,32 @@ def floor_update(
         inputs = th.cat([observation, action], dim=1)
         return th.min(networks[0](inputs), networks[1](inputs))
 
-    def step() -> None:
+    def critic_loss() -> th.Tensor:
         with th.no_grad():
             next_actions, next_log_prob = sample_actions(next_observations)
             next_q = q_values(targets, next_observations, next_actions) - alpha * next_log_prob
             target_q = rewards + gamma * (1 - dones) * next_q
         inputs = th.cat([observations, actions], dim=1)
-        critic_loss = 0.5 * sum(F.mse_loss(critic(inputs), target_q) for critic in critics)
-        critic_optimizer.zero_grad()
-        critic_loss.backward()  # type: ignore[union-attr]
-        critic_optimizer.step()
+        return 0.5 * (F.mse_loss(critics[0](inputs), target_q) + F.mse_loss(critics[1](inputs), target_q))
+
+    def actor_loss() -> th.Tensor:
         actions_pi, log_prob = sample_actions(observations)
-        actor_loss = (alpha * log_prob - q_values(critics, observations, actions_pi)).mean()
+        return (alpha * log_prob - q_values(critics, observations, actions_pi)).mean()
+
+    critic_step, actor_step = critic_optimizer.step, actor_optimizer.step
+    if compiled:
+        # Losses (forward and backward through AOTAutograd) and optimizer steps compiled separately: compiling the
+        # whole step breaks the graph at backward() and is slower than eager.
+        critic_loss, actor_loss = th.compile(critic_loss), th.compile(actor_loss)  # type: ignore[assignment]
+        critic_step, actor_step = th.compile(critic_step), th.compile(actor_step)  # type: ignore[assignment]
+
+    def step() -> None:
+        critic_optimizer.zero_grad()
+        critic_loss().backward()
+        critic_step()
         actor_optimizer.zero_grad()
-        actor_loss.backward()
-        actor_optimizer.step()
+        actor_loss().backward()
+        actor_step()
         with th.no_grad():
             th._foreach_lerp_(target_parameters, critic_parameters, tau)
 
@@ -364,9 +376,12 @@ def run_floor(dims: dict[str, Any], net_arch: list[int], batch_size: int, compil
     step = floor_update(dims["observation_dim"], dims["action_dim"], net_arch, batch_size, dims["negative_critic"])
     result: dict[str, Any] = {**dims, "eager_ms": 1e3 * time_call(step)}
     if compile_trial:
-        compiled = th.compile(step)
+        compiled = floor_update(
+            dims["observation_dim"], dims["action_dim"], net_arch, batch_size, dims["negative_critic"], compiled=True
+        )
         start = time.perf_counter()
-        compiled()
+        for _ in range(3):  # the first calls compile (the optimizers' state appears after the first step)
+            compiled()
         result["compile_seconds"] = time.perf_counter() - start
         result["compiled_ms"] = 1e3 * time_call(compiled)
     return result
@@ -461,7 +476,7 @@ def describe_floor(floor: dict[str, Any]) -> str:
     text = f"obs {floor['observation_dim']}, action {floor['action_dim']}: eager {floor['eager_ms']:.2f} ms"
     if "compiled_ms" in floor:
         text += (
-            f", torch.compile {floor['compiled_ms']:.2f} ms ({floor['eager_ms'] / floor['compiled_ms']:.2f}× faster, "
+            f", torch.compile {floor['compiled_ms']:.2f} ms (speed-up {floor['eager_ms'] / floor['compiled_ms']:.2f}×, "
             f"{floor['compile_seconds']:.0f} s to compile)"
         )
     return text
