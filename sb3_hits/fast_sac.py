@@ -7,6 +7,7 @@ from collections.abc import Iterator
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from torch.nn import functional as F
@@ -31,7 +32,7 @@ class ConcatExtractor(BaseFeaturesExtractor):
                 f"ConcatExtractor needs a Dict of 1-D Box spaces, got {observation_space}; use SB3's "
                 "CombinedExtractor for images or nested spaces."
             )
-        features_dim = sum(int(space.shape[0]) for space in observation_space.spaces.values())  # type: ignore[index]
+        features_dim = sum(get_flattened_obs_dim(space) for space in observation_space.spaces.values())
         super().__init__(observation_space, features_dim=features_dim)
         self.keys = list(observation_space.spaces)
 
@@ -78,7 +79,7 @@ class FastSAC(SAC):
             self.policy_kwargs["features_extractor_class"] = ConcatExtractor
         super()._setup_model()
         fused = self.policy_kwargs.get("optimizer_kwargs", {}).get("fused", False)
-        if self.ent_coef_optimizer is not None and fused:
+        if self.ent_coef_optimizer is not None and self.log_ent_coef is not None and fused:
             # SB3's entropy optimizer is a one-tensor Adam: fused, it is one kernel instead of a dozen ops.
             self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1), fused=True)
 
@@ -89,8 +90,8 @@ class FastSAC(SAC):
             optimizers += [self.ent_coef_optimizer]
         self._update_learning_rate(optimizers)
 
-        critic_parameters = list(self.critic.parameters())
-        target_parameters = list(self.critic_target.parameters())
+        critic_parameters: list[th.Tensor] = list(self.critic.parameters())
+        target_parameters: list[th.Tensor] = list(self.critic_target.parameters())
         losses: dict[str, list[th.Tensor]] = {"ent_coef": [], "actor_loss": [], "critic_loss": [], "ent_coef_loss": []}
         validate_args = th.distributions.Distribution._validate_args
         th.distributions.Distribution.set_default_validate_args(False)
