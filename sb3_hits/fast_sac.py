@@ -65,8 +65,9 @@ class FastSAC(SAC):
     - argument validation of ``torch.distributions`` is off inside the update loop;
     - losses are logged from one stacked tensor per call instead of one ``.item()`` per step.
 
-    The losses, their order and their random draws are SB3's, so with ``fused=False`` and SB3's buffers a seeded
-    update matches SB3's SAC up to float rounding of the target update (tested). Every SB3 SAC argument is
+    The losses and their order are SB3's; on SB3's buffers so are the random draws, and with ``fused=False`` a
+    seeded update matches SB3's SAC up to float rounding of the target update (tested). Batches drawn 64 at a
+    time follow the same distribution with different draws. Every SB3 SAC argument is
     accepted; saved models load with either class.
     """
 
