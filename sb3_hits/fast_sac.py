@@ -62,6 +62,8 @@ class FastSAC(SAC):
       ``CombinedExtractor``);
     - replay buffers with a ``sample_batches(n_batches, batch_size)`` method (the hierarchical buffer) are
       sampled for up to 64 gradient steps at once: independent batches, NumPy's overhead paid once;
+    - the critics' parameters are frozen while the actor loss backpropagates (SB3 computes their gradients there
+      and discards them);
     - argument validation of ``torch.distributions`` is off inside the update loop;
     - losses are logged from one stacked tensor per call instead of one ``.item()`` per step.
 
@@ -92,13 +94,15 @@ class FastSAC(SAC):
         self._update_learning_rate(optimizers)
 
         critic_parameters: list[th.Tensor] = list(self.critic.parameters())
+        # What the critic optimizer steps: excludes a features extractor shared with the actor.
+        critic_trained = [parameter for group in self.critic.optimizer.param_groups for parameter in group["params"]]
         target_parameters: list[th.Tensor] = list(self.critic_target.parameters())
         losses: dict[str, list[th.Tensor]] = {"ent_coef": [], "actor_loss": [], "critic_loss": [], "ent_coef_loss": []}
         validate_args = th.distributions.Distribution._validate_args
         th.distributions.Distribution.set_default_validate_args(False)
         try:
             for gradient_step, replay_data in enumerate(self._replay_batches(gradient_steps, batch_size)):
-                self._gradient_step(replay_data, losses)
+                self._gradient_step(replay_data, losses, critic_trained)
                 if gradient_step % self.target_update_interval == 0:
                     self._update_targets(critic_parameters, target_parameters)
         finally:
@@ -121,9 +125,18 @@ class FastSAC(SAC):
             yield from buffer.sample_batches(n_batches, batch_size, env=self._vec_normalize_env)
 
     def _gradient_step(
-        self, replay_data: ReplayBufferSamples | DictReplayBufferSamples, losses: dict[str, list[th.Tensor]]
+        self,
+        replay_data: ReplayBufferSamples | DictReplayBufferSamples,
+        losses: dict[str, list[th.Tensor]],
+        critic_trained: list[th.Tensor],
     ) -> None:
-        """One SAC update of the entropy coefficient, the critics and the actor (SB3's order)."""
+        """
+        One SAC update of the entropy coefficient, the critics and the actor (SB3's order).
+
+        :param replay_data: one batch
+        :param losses: per-step losses, appended to
+        :param critic_trained: the critic optimizer's parameters, frozen while the actor loss backpropagates
+        """
         discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
         if self.use_sde:
             self.actor.reset_noise()
@@ -157,6 +170,10 @@ class FastSAC(SAC):
         critic_loss.backward()
         self.critic.optimizer.step()
 
+        # SB3 lets the actor loss fill the critics' gradients and discards them at the next critic step; frozen,
+        # backward skips the critics' weight gradients (the actor's are unchanged).
+        for parameter in critic_trained:
+            parameter.requires_grad_(False)
         q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
         min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
         actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
@@ -164,6 +181,8 @@ class FastSAC(SAC):
         self.actor.optimizer.zero_grad()
         actor_loss.backward()
         self.actor.optimizer.step()
+        for parameter in critic_trained:
+            parameter.requires_grad_(True)
 
     @th.no_grad()
     def _update_targets(self, critic_parameters: list[th.Tensor], target_parameters: list[th.Tensor]) -> None:
