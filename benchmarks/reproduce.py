@@ -12,9 +12,11 @@ is lost). Models and RNG states are committed under ``benchmarks/results/<env>/c
 in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers and
 says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/``
 (``--hyperparams`` to choose another file). New runs train every level with :class:`~sb3_hits.FastSAC`
-(``--learner SAC`` for SB3's own; ``--tag`` names such a variant ``<algo>-<tag>_seed<k>``). ``report`` reads
-every run's CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds) and a
-markdown table.
+(``--learner SAC`` for SB3's own; ``--tag`` names such a variant ``<algo>-<tag>_seed<k>``); ``--set KEY=VALUE``
+overrides one hyperparameter of the file (dotted keys reach nested ones: ``--set learner_kwargs.batch_size=256``)
+and needs a ``--tag``. ``report`` reads every run's CSV under ``benchmarks/results/<env>/`` and writes a
+learning-curve plot (mean ± std over seeds, ``curves.png``), each seed's curve (``seeds.png``, the paper's Fig. S2)
+and a markdown table.
 """
 
 from __future__ import annotations
@@ -71,6 +73,33 @@ def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> d
         settings.pop(key, None)
     if algo == "hac_time":
         settings["time_in_subgoal"] = True
+    return settings
+
+
+def apply_overrides(settings: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """
+    ``settings`` with ``KEY=VALUE`` overrides applied; values are read as YAML, dotted keys reach nested dicts.
+
+    :param settings: keyword arguments from :func:`load_settings`
+    :param overrides: e.g. ``["subgoal_budget=20", "learner_kwargs.batch_size=256"]``
+    :return: a new dict (``settings`` is not changed)
+    """
+    import copy
+
+    import yaml
+
+    settings = copy.deepcopy(settings)
+    for override in overrides:
+        key, separator, text = override.partition("=")
+        if not separator or not key:
+            raise ValueError(f"Override {override!r} is not KEY=VALUE (e.g. subgoal_budget=20).")
+        *parents, leaf = key.split(".")
+        target = settings
+        for parent in parents:
+            target = target.setdefault(parent, {})
+            if not isinstance(target, dict):
+                raise ValueError(f"Override {override!r}: {parent!r} is not a nested setting.")
+        target[leaf] = yaml.safe_load(text)
     return settings
 
 
@@ -219,7 +248,7 @@ def run_seed(job: dict[str, Any]) -> str:
         model = load_checkpoint(algo, env_id, folder, learner)
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
-        settings = load_settings(algo, env_id, job.get("hyperparams"))
+        settings = apply_overrides(load_settings(algo, env_id, job.get("hyperparams")), job.get("overrides", []))
         model = make_model(algo, env_id, seed, settings, job.get("learner", "FastSAC"))
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
@@ -252,6 +281,7 @@ def command_of(job: dict[str, Any]) -> str:
         command += f" --learner {job['learner']}"
     if job.get("tag"):
         command += f" --tag {job['tag']}"
+    command += "".join(f" --set {override}" for override in job.get("overrides", []))
     return command + (f" --hyperparams {job['hyperparams']}" if job.get("hyperparams") else "")
 
 
@@ -294,6 +324,7 @@ def report(env_id: str) -> None:
     if not runs:
         raise SystemExit(f"No runs under {RESULTS / env_id}.")
     metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
+    plot_seeds(env_id, runs, metric)
     figure, axis = plt.subplots(figsize=(6.5, 4))
     table = [
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
@@ -328,12 +359,32 @@ def report(env_id: str) -> None:
     ]
     table += [f"    {command}" for command in commands]
     axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=env_id)
+    axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
     axis.grid(alpha=0.3)
     axis.legend()
     figure.tight_layout()
     figure.savefig(RESULTS / env_id / "curves.png", dpi=120)
     (RESULTS / env_id / "table.md").write_text("\n".join([*table, ""]))
     print("\n".join(table))
+
+
+def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], metric: str) -> None:
+    """``seeds.png``: one panel per algorithm with each seed's curve (the paper's Fig. S2 for Platforms)."""
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, len(runs), figsize=(4 * len(runs), 3.2), sharey=True, squeeze=False)
+    for axis, (algo, seeds) in zip(axes[0], sorted(runs.items())):
+        for seed, rows in sorted(seeds.items()):
+            axis.plot([row["steps"] for row in rows], [row[metric] for row in rows], label=f"seed {seed}", lw=1)
+        axis.set(title=algo, xlabel="env steps")
+        axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=7)
+    axes[0][0].set_ylabel(metric.replace("_", " "))
+    figure.suptitle(f"{env_id}: individual seeds")
+    figure.tight_layout()
+    figure.savefig(RESULTS / env_id / "seeds.png", dpi=110)
+    plt.close(figure)
 
 
 def main() -> None:
@@ -352,12 +403,23 @@ def main() -> None:
         "--learner", choices=["FastSAC", "SAC"], default="FastSAC", help="every level's learner (new runs only)"
     )
     run.add_argument("--tag", default="", help="name suffix: runs are <algo>-<tag>_seed<k>")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one hyperparameter (dotted keys for nested ones); needs --tag",
+    )
     summary = commands.add_parser("report", help="plot and tabulate an env's runs")
     summary.add_argument("--env", required=True)
     args = parser.parse_args()
     if args.command == "report":
         report(args.env)
         return
+    if args.overrides and not args.tag:
+        parser.error("--set changes the hyperparameters: name the variant with --tag (not mixed with the defaults)")
+    apply_overrides(load_settings(args.algo, args.env, args.hyperparams), args.overrides)  # bad overrides fail here
     jobs = [
         {
             "algo": args.algo,
@@ -369,6 +431,7 @@ def main() -> None:
             "hyperparams": args.hyperparams,
             "learner": args.learner,
             "tag": args.tag,
+            "overrides": args.overrides,
         }
         for seed in args.seeds
     ]
