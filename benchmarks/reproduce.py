@@ -16,7 +16,7 @@ says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in 
 overrides one hyperparameter of the file (dotted keys reach nested ones: ``--set learner_kwargs.batch_size=256``)
 and needs a ``--tag``. ``report`` reads every run's CSV under ``benchmarks/results/<env>/`` and writes a
 learning-curve plot (mean ± std over seeds, ``curves.png``), each seed's curve (``seeds.png``, the paper's Fig. S2)
-and a markdown table.
+and a markdown table; ``overview`` draws every env's main runs in one figure (``benchmarks/results/overview.png``).
 """
 
 from __future__ import annotations
@@ -334,10 +334,7 @@ def report(env_id: str) -> None:
         "|---|---|---|---|---|---|---|---|",
     ]
     for algo, seeds in sorted(runs.items()):
-        common = min(len(rows) for rows in seeds.values())
-        steps = np.array([row["steps"] for row in next(iter(seeds.values()))[:common]])
-        values = np.array([[row[metric] for row in rows[:common]] for rows in seeds.values()])
-        mean, std = values.mean(axis=0), values.std(axis=0)
+        steps, mean, std = mean_curve(seeds, metric)
         axis.plot(steps, mean, label=f"{algo} ({len(seeds)} seeds)")
         axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
         reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
@@ -366,6 +363,48 @@ def report(env_id: str) -> None:
     figure.savefig(RESULTS / env_id / "curves.png", dpi=120)
     (RESULTS / env_id / "table.md").write_text("\n".join([*table, ""]))
     print("\n".join(table))
+
+
+def mean_curve(seeds: dict[int, list[dict[str, float]]], metric: str) -> tuple[np.ndarray, ...]:
+    """Steps, mean and std over seeds of ``metric``, up to the last evaluation every seed has reached."""
+    common = min(len(rows) for rows in seeds.values())
+    steps = np.array([row["steps"] for row in next(iter(seeds.values()))[:common]])
+    values = np.array([[row[metric] for row in rows[:common]] for rows in seeds.values()])
+    return steps, values.mean(axis=0), values.std(axis=0)
+
+
+def overview() -> None:
+    """``benchmarks/results/overview.png``: one panel per env with runs (the paper's Fig. 4 layout), main runs only,
+    the paper's final value as a dotted line per algorithm."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    env_ids = [env_id for env_id in PAPER if read_runs(env_id)]
+    if not env_ids:
+        raise SystemExit(f"No runs under {RESULTS}.")
+    colors = {"hits": "tab:blue", "hac": "tab:orange", "hac_time": "tab:green", "sac": "tab:red"}
+    figure, axes = plt.subplots(1, len(env_ids), figsize=(4.2 * len(env_ids), 3.4), squeeze=False)
+    for axis, env_id in zip(axes[0], env_ids):
+        metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
+        paper_steps, paper_values = PAPER[env_id]
+        for algo, seeds in sorted(read_runs(env_id).items()):
+            if algo not in colors:  # tagged variants (other learners, sweeps) stay in the env's own report
+                continue
+            steps, mean, std = mean_curve(seeds, metric)
+            axis.plot(steps, mean, color=colors[algo], label=f"{algo} ({len(seeds)})")
+            axis.fill_between(steps, mean - std, mean + std, color=colors[algo], alpha=0.2)
+            if algo in paper_values:
+                axis.axhline(paper_values[algo], color=colors[algo], ls=":", lw=1)
+        axis.set(title=f"{env_id} (dotted: paper at {paper_steps:.2g})", xlabel="env steps")
+        axis.set_ylabel(metric.replace("_", " "))
+        axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(RESULTS / "overview.png", dpi=110)
+    print(f"wrote {RESULTS / 'overview.png'} ({', '.join(env_ids)})")
 
 
 def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], metric: str) -> None:
@@ -413,9 +452,13 @@ def main() -> None:
     )
     summary = commands.add_parser("report", help="plot and tabulate an env's runs")
     summary.add_argument("--env", required=True)
+    commands.add_parser("overview", help="one figure with a panel per env (main runs, the paper's values)")
     args = parser.parse_args()
     if args.command == "report":
         report(args.env)
+        return
+    if args.command == "overview":
+        overview()
         return
     if args.overrides and not args.tag:
         parser.error("--set changes the hyperparameters: name the variant with --tag (not mixed with the defaults)")
