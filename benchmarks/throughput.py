@@ -210,7 +210,33 @@ def run_configuration(algo: str, env_id: str, learner_name: str, n_envs: int, st
         },
         "level_dims": [level_dims(learner) for learner in learners],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "same_process_update_over_floor": [
+            same_process_ratio(learner, ENV_SETTINGS[env_id]["net_arch"]) for learner in learners
+        ],
     }
+
+
+def same_process_ratio(learner: Any, net_arch: list[int], chunk: int = 64, rounds: int = 6) -> float:
+    """
+    One learner's ``train`` (sampling included) against the floor update of its size, alternated in this process.
+
+    Both see the same CPU state (caches, frequency, other load), so the ratio isolates the update path; the
+    best round of each is compared.
+    """
+    dims = level_dims(learner)
+    floor = floor_update(
+        dims["observation_dim"], dims["action_dim"], net_arch, learner.batch_size, dims["negative_critic"]
+    )
+    learner_seconds, floor_seconds = [], []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        learner.train(chunk, learner.batch_size)
+        learner_seconds.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        for _ in range(chunk):
+            floor()
+        floor_seconds.append(time.perf_counter() - start)
+    return min(learner_seconds) / min(floor_seconds)
 
 
 def level_dims(learner: Any) -> dict[str, Any]:
@@ -429,7 +455,10 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
         "Equal update work: every algorithm runs HiTS's net and batch size and the same gradient steps per env step,",
         "counted over all levels (`grad/step`, measured). Split = % of wall-clock in updates / buffer sampling /",
         "policy inference / env steps / the rest. `update` = ms per gradient step including sampling; `floor` = the",
-        "pure-torch update of the same size (mean over levels, weighted by each level's gradient steps).",
+        "pure-torch update of the same size (mean over levels, weighted by each level's gradient steps), timed in its",
+        "own process. `same process` = each level's `train` (64 steps, sampling included) against 64 floor steps of",
+        "its size, alternated in the run's process after the timed steps (best of 6 rounds each): the update path",
+        "alone, under the same CPU conditions.",
         "",
     ]
     for env_id in ENV_SETTINGS:
@@ -442,8 +471,8 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
             f"{settings['gradient_steps_per_level']} gradient steps per env step per level",
             "",
             "| algo | learner | n_envs | env steps/s | vs SAC+HER (same learner) | grad/step | update ms | "
-            "update / floor | split % | peak RSS MB |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            "update / floor | same process, per level | split % | peak RSS MB |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for run in env_runs:
             baseline = next(
@@ -459,10 +488,11 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
             ratio = f"{run['steps_per_second'] / baseline['steps_per_second']:.2f}" if baseline else "–"
             floor_ms = weighted_floor(run, floors.get(env_id, []))
             floor_ratio = f"{run['update_ms_per_gradient_step'] / floor_ms:.2f}" if floor_ms else "–"
+            same_process = " / ".join(f"{ratio:.2f}" for ratio in run.get("same_process_update_over_floor", []))
             lines.append(
                 f"| {run['algo']} | {run['learner']} | {run['n_envs']} | {run['steps_per_second']:.0f} | {ratio} | "
                 f"{run['gradient_steps_per_env_step']:.2f} | {run['update_ms_per_gradient_step']:.2f} | "
-                f"{floor_ratio} | {format_split(run['split'])} | {run['peak_rss_mb']:.0f} |"
+                f"{floor_ratio} | {same_process or '–'} | {format_split(run['split'])} | {run['peak_rss_mb']:.0f} |"
             )
         lines += [
             "",
