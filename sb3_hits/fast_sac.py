@@ -94,8 +94,13 @@ class FastSAC(SAC):
         self._update_learning_rate(optimizers)
 
         critic_parameters: list[th.Tensor] = list(self.critic.parameters())
-        # What the critic optimizer steps: excludes a features extractor shared with the actor.
-        critic_trained = [parameter for group in self.critic.optimizer.param_groups for parameter in group["params"]]
+        # What the critic optimizer steps (not a features extractor shared with the actor, not frozen layers).
+        critic_trained = [
+            parameter
+            for group in self.critic.optimizer.param_groups
+            for parameter in group["params"]
+            if parameter.requires_grad
+        ]
         target_parameters: list[th.Tensor] = list(self.critic_target.parameters())
         losses: dict[str, list[th.Tensor]] = {"ent_coef": [], "actor_loss": [], "critic_loss": [], "ent_coef_loss": []}
         validate_args = th.distributions.Distribution._validate_args
@@ -107,6 +112,8 @@ class FastSAC(SAC):
                     self._update_targets(critic_parameters, target_parameters)
         finally:
             th.distributions.Distribution.set_default_validate_args(validate_args)
+            for parameter in critic_trained:  # also after an exception inside the actor step
+                parameter.requires_grad_(True)
         self._n_updates += gradient_steps
         self._record_losses(losses)
 

@@ -44,6 +44,39 @@ def test_same_updates_as_sb3_sac(ent_coef: object) -> None:
     assert not np.allclose(_parameters(reference)[0], _parameters(_trained(SAC, ent_coef=ent_coef, tau=0.5))[0])
 
 
+def test_a_critic_layer_frozen_by_the_user_stays_frozen() -> None:
+    def frozen_first_layer(algorithm_class: type[SAC]) -> SAC:
+        model = algorithm_class(
+            "MultiInputPolicy",
+            gym.make("MomentumGate-v1"),
+            learning_starts=200,
+            batch_size=64,
+            policy_kwargs={"net_arch": [16, 16], "optimizer_kwargs": {"fused": False}},
+            seed=3,
+        )
+        for q_network in model.critic.q_networks:
+            q_network[0].weight.requires_grad_(False)
+        return model.learn(300)
+
+    reference, fast = frozen_first_layer(SAC), frozen_first_layer(FastSAC)
+    assert not any(q_network[0].weight.requires_grad for q_network in fast.critic.q_networks)
+    assert all(q_network[0].bias.requires_grad for q_network in fast.critic.q_networks)
+    for expected, actual in zip(_parameters(reference), _parameters(fast)):
+        np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-5)
+
+
+def test_critics_are_trainable_again_after_an_exception_in_the_actor_step() -> None:
+    model = _trained(FastSAC)
+
+    def failing_step(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    model.actor.optimizer.step = failing_step  # type: ignore[method-assign]
+    with pytest.raises(KeyboardInterrupt):
+        model.train(1, 64)
+    assert all(parameter.requires_grad for parameter in model.critic.parameters())
+
+
 def test_fused_adam_tracks_sb3_sac() -> None:
     reference, fast = _trained(SAC), _trained(FastSAC)
     assert fast.actor.optimizer.defaults["fused"] is True
