@@ -6,11 +6,11 @@ Subgoal-budget sweep (the paper's Fig. S5): final success of HiTS and HAC as a f
     python benchmarks/budget_sweep.py report --env Platforms-v1 --algos hits hac --budgets 5 10 20 40
 
 Only the budget changes; Δt_max (HiTS) and the lower level's action limit (HAC) follow it as ``T / budget``, as
-in the paper's sweep, because the hyperparameter files leave both to be derived. Each (algo, budget) is a
-:mod:`reproduce` run tagged ``budget<k>`` (the file's own budget reuses the untagged runs), so every run
-checkpoints and resumes like the others and appears in ``reproduce.py report`` too. ``report`` averages each
-seed's last ``--last`` evaluations and writes ``budget_sweep.png`` and ``budget_sweep.md`` under
-``benchmarks/results/<env>/``.
+in the paper's sweep (an env whose entry fixes ``delta_t_max`` or ``max_actions`` is refused). Each (algo,
+budget), the file's own budget included, is a :mod:`reproduce` run tagged ``budget<k>``, so all points share
+steps and evaluation schedule, and every run checkpoints and resumes like the others and appears in
+``reproduce.py report`` too. ``report`` averages each seed's last ``--last`` evaluations and writes
+``budget_sweep.png`` and ``budget_sweep.md`` under ``benchmarks/results/<env>/``.
 """
 
 from __future__ import annotations
@@ -27,18 +27,39 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import reproduce
 
 
-def budget_tag(algo: str, env_id: str, budget: int) -> str:
-    """The run tag of one budget: none for the hyperparameter file's own budget (the main runs)."""
-    default = reproduce.load_settings(algo, env_id).get("subgoal_budget")
-    return "" if budget == default else f"budget{budget}"
+def budget_tag(budget: int) -> str:
+    """The run tag of one point of the sweep (``budget10``)."""
+    return f"budget{budget}"
+
+
+def check_budget_scales_time(algo: str, env_id: str) -> None:
+    """
+    Refuse an env whose entry fixes the time scale: the sweep needs Δt_max or H to follow ``T / budget``.
+
+    :param algo: ``hits``, ``hac`` or ``hac_time``
+    :param env_id: the env to sweep
+
+    :raises ValueError: naming the key that prevents the sweep
+    """
+    settings = reproduce.load_settings(algo, env_id)
+    for key in ("delta_t_max", "max_actions"):
+        if settings.get(key) is not None:
+            raise ValueError(
+                f"{env_id}'s {algo} entry fixes {key}={settings[key]}: a budget sweep needs it derived as T / budget. "
+                "Remove it from the yml (or pass a file without it) to sweep this env."
+            )
 
 
 def sweep_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
-    """One :func:`reproduce.run_seed` job per (algo, budget, seed)."""
+    """
+    One :func:`reproduce.run_seed` job per (algo, budget, seed).
+
+    :param args: the ``run`` command's arguments
+    """
     jobs = []
     for algo in args.algos:
+        check_budget_scales_time(algo, args.env)
         for budget in args.budgets:
-            tag = budget_tag(algo, args.env, budget)
             for seed in args.seeds:
                 jobs.append(
                     {
@@ -50,24 +71,38 @@ def sweep_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                         "eval_episodes": args.eval_episodes,
                         "hyperparams": None,
                         "learner": "FastSAC",
-                        "tag": tag,
-                        "overrides": [f"subgoal_budget={budget}"] if tag else [],
+                        "tag": budget_tag(budget),
+                        "overrides": [f"subgoal_budget={budget}"],
                     }
                 )
     return jobs
 
 
 def final_values(env_id: str, algo: str, budget: int, last: int) -> list[float]:
-    """Each seed's mean over its last ``last`` evaluations (success rate, or return on return envs)."""
-    tag = budget_tag(algo, env_id, budget)
-    name = f"{algo}-{tag}" if tag else algo
+    """
+    Each seed's mean over its last ``last`` evaluations (success rate, or return on return envs).
+
+    :param env_id: the swept env
+    :param algo: ``hits``, ``hac`` or ``hac_time``
+    :param budget: one point of the sweep
+    :param last: evaluations averaged per seed
+    """
+    name = f"{algo}-{budget_tag(budget)}"
     metric = "mean_return" if env_id in reproduce.RETURN_ENVS else "success_rate"
     seeds = reproduce.read_runs(env_id).get(name, {})
     return [float(np.mean([row[metric] for row in rows[-last:]])) for rows in seeds.values()]
 
 
 def report(env_id: str, algos: list[str], budgets: list[int], last: int) -> str:
-    """Plot and tabulate final performance against the budget; return the table."""
+    """
+    Plot and tabulate final performance against the budget.
+
+    :param env_id: the swept env
+    :param algos: algorithms to draw
+    :param budgets: the sweep's budgets
+    :param last: evaluations averaged per seed
+    :return: the markdown table
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -103,6 +138,7 @@ def report(env_id: str, algos: list[str], budgets: list[int], last: int) -> str:
     folder = reproduce.RESULTS / env_id
     folder.mkdir(parents=True, exist_ok=True)
     figure.savefig(folder / "budget_sweep.png", dpi=120)
+    plt.close(figure)
     table = "\n".join([*lines, "", "Steps reached per run: see `table.md` (`reproduce.py report`).", ""])
     (folder / "budget_sweep.md").write_text(table)
     return table

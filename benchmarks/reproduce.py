@@ -14,20 +14,24 @@ says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in 
 (``--hyperparams`` to choose another file). New runs train every level with :class:`~sb3_hits.FastSAC`
 (``--learner SAC`` for SB3's own; ``--tag`` names such a variant ``<algo>-<tag>_seed<k>``); ``--set KEY=VALUE``
 overrides one hyperparameter of the file (dotted keys reach nested ones: ``--set learner_kwargs.batch_size=256``)
-and needs a ``--tag``. ``report`` reads every run's CSV under ``benchmarks/results/<env>/`` and writes a
-learning-curve plot (mean ± std over seeds, ``curves.png``), each seed's curve (``seeds.png``, the paper's Fig. S2)
-and a markdown table; ``overview`` draws every env's main runs in one figure (``benchmarks/results/overview.png``).
+and needs a ``--tag``. Overrides, ``--learner`` and ``--hyperparams`` shape new runs only: a resumed run goes on
+with the settings saved in its model (and says so if the command asks for others). ``report`` reads every run's
+CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds, ``curves.png``),
+each seed's curve (``seeds.png``, the paper's Fig. S2) and a markdown table; ``overview`` draws every env's main
+runs in one figure (``benchmarks/results/overview.png``).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import multiprocessing
 import pathlib
 import pickle
 import random
+import shlex
 import time
 from typing import Any
 
@@ -80,12 +84,12 @@ def apply_overrides(settings: dict[str, Any], overrides: list[str]) -> dict[str,
     """
     ``settings`` with ``KEY=VALUE`` overrides applied; values are read as YAML, dotted keys reach nested dicts.
 
+    Numbers such as ``1e-3``, which YAML 1.1 reads as strings, become floats.
+
     :param settings: keyword arguments from :func:`load_settings`
     :param overrides: e.g. ``["subgoal_budget=20", "learner_kwargs.batch_size=256"]``
     :return: a new dict (``settings`` is not changed)
     """
-    import copy
-
     import yaml
 
     settings = copy.deepcopy(settings)
@@ -99,8 +103,18 @@ def apply_overrides(settings: dict[str, Any], overrides: list[str]) -> dict[str,
             target = target.setdefault(parent, {})
             if not isinstance(target, dict):
                 raise ValueError(f"Override {override!r}: {parent!r} is not a nested setting.")
-        target[leaf] = yaml.safe_load(text)
+        target[leaf] = _parse_value(yaml.safe_load(text))
     return settings
+
+
+def _parse_value(value: Any) -> Any:
+    """A YAML scalar, with the strings YAML 1.1 leaves unparsed (``1e-3``, ``5E4``) read as floats."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
 
 
 def _evaluate_dict_strings(settings: dict[str, Any]) -> dict[str, Any]:
@@ -243,9 +257,10 @@ def run_seed(job: dict[str, Any]) -> str:
     folder, csv_path = run_paths(algo, env_id, seed, job.get("tag", ""))
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     if (folder / "model.zip").exists():
+        record = json.loads(csv_path.with_suffix(".json").read_text())
+        warn_if_settings_differ(record, job)
         # Runs recorded before FastSAC existed ran on SB3's SAC.
-        learner = json.loads(csv_path.with_suffix(".json").read_text()).get("learner", "SAC")
-        model = load_checkpoint(algo, env_id, folder, learner)
+        model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"))
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
         settings = apply_overrides(load_settings(algo, env_id, job.get("hyperparams")), job.get("overrides", []))
@@ -253,7 +268,8 @@ def run_seed(job: dict[str, Any]) -> str:
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
             csv.writer(handle).writerow(CSV_FIELDS)
-        csv_path.with_suffix(".json").write_text(json.dumps({**job, "command": command_of(job)}, default=str) + "\n")
+        record = {**job, "command": command_of(job), "settings": settings}
+        csv_path.with_suffix(".json").write_text(json.dumps(record, default=str) + "\n")
     while model.num_timesteps < job["steps"]:
         chunk = min(job["eval_every"], job["steps"] - model.num_timesteps)
         start = time.time()
@@ -271,6 +287,31 @@ def run_seed(job: dict[str, Any]) -> str:
     return f"{algo} seed {seed} done at {model.num_timesteps} steps"
 
 
+def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None:
+    """
+    Say so when a resumed run's command asks for other settings than the run started with: they are ignored,
+    since the saved model carries its own.
+
+    :param record: the run's json record (written when it started)
+    :param job: this command's job
+    """
+    # Runs recorded before FastSAC existed ran on SB3's SAC and recorded no learner.
+    recorded = {
+        key: record.get(key, default) for key, default in (("learner", "SAC"), ("overrides", []), ("hyperparams", None))
+    }
+    asked = {
+        key: job.get(key, default)
+        for key, default in (("learner", "FastSAC"), ("overrides", []), ("hyperparams", None))
+    }
+    for key in recorded:
+        if str(recorded[key]) != str(asked[key]):
+            print(
+                f"{job['algo']} seed {job['seed']}: resuming with the recorded {key} {recorded[key]!r}; this "
+                f"command's {asked[key]!r} is ignored (name another variant with --tag to change it)",
+                flush=True,
+            )
+
+
 def command_of(job: dict[str, Any]) -> str:
     """The command line that trains (or resumes) this run."""
     command = (
@@ -281,7 +322,7 @@ def command_of(job: dict[str, Any]) -> str:
         command += f" --learner {job['learner']}"
     if job.get("tag"):
         command += f" --tag {job['tag']}"
-    command += "".join(f" --set {override}" for override in job.get("overrides", []))
+    command += "".join(f" --set {shlex.quote(override)}" for override in job.get("overrides", []))
     return command + (f" --hyperparams {job['hyperparams']}" if job.get("hyperparams") else "")
 
 
@@ -361,12 +402,19 @@ def report(env_id: str) -> None:
     axis.legend()
     figure.tight_layout()
     figure.savefig(RESULTS / env_id / "curves.png", dpi=120)
+    plt.close(figure)
     (RESULTS / env_id / "table.md").write_text("\n".join([*table, ""]))
     print("\n".join(table))
 
 
-def mean_curve(seeds: dict[int, list[dict[str, float]]], metric: str) -> tuple[np.ndarray, ...]:
-    """Steps, mean and std over seeds of ``metric``, up to the last evaluation every seed has reached."""
+def mean_curve(seeds: dict[int, list[dict[str, float]]], metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Mean and std over seeds of ``metric``, up to the last evaluation every seed has reached.
+
+    :param seeds: ``{seed: evaluation rows}`` of one algorithm
+    :param metric: ``success_rate`` or ``mean_return``
+    :return: steps, mean, std
+    """
     common = min(len(rows) for rows in seeds.values())
     steps = np.array([row["steps"] for row in next(iter(seeds.values()))[:common]])
     values = np.array([[row[metric] for row in rows[:common]] for rows in seeds.values()])
@@ -374,14 +422,18 @@ def mean_curve(seeds: dict[int, list[dict[str, float]]], metric: str) -> tuple[n
 
 
 def overview() -> None:
-    """``benchmarks/results/overview.png``: one panel per env with runs (the paper's Fig. 4 layout), main runs only,
-    the paper's final value as a dotted line per algorithm."""
+    """
+    Write ``benchmarks/results/overview.png``: one panel per env with runs (the paper's Fig. 4 layout).
+
+    Only the main runs (untagged) are drawn, with the paper's final value as a dotted line per algorithm.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    env_ids = [env_id for env_id in PAPER if read_runs(env_id)]
+    runs_by_env = {env_id: read_runs(env_id) for env_id in PAPER}
+    env_ids = [env_id for env_id, runs in runs_by_env.items() if runs]
     if not env_ids:
         raise SystemExit(f"No runs under {RESULTS}.")
     colors = {"hits": "tab:blue", "hac": "tab:orange", "hac_time": "tab:green", "sac": "tab:red"}
@@ -389,7 +441,7 @@ def overview() -> None:
     for axis, env_id in zip(axes[0], env_ids):
         metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
         paper_steps, paper_values = PAPER[env_id]
-        for algo, seeds in sorted(read_runs(env_id).items()):
+        for algo, seeds in sorted(runs_by_env[env_id].items()):
             if algo not in colors:  # tagged variants (other learners, sweeps) stay in the env's own report
                 continue
             steps, mean, std = mean_curve(seeds, metric)
@@ -404,11 +456,18 @@ def overview() -> None:
         axis.legend(fontsize=7)
     figure.tight_layout()
     figure.savefig(RESULTS / "overview.png", dpi=110)
+    plt.close(figure)
     print(f"wrote {RESULTS / 'overview.png'} ({', '.join(env_ids)})")
 
 
 def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], metric: str) -> None:
-    """``seeds.png``: one panel per algorithm with each seed's curve (the paper's Fig. S2 for Platforms)."""
+    """
+    Write ``<env>/seeds.png``: one panel per algorithm with each seed's curve (the paper's Fig. S2 for Platforms).
+
+    :param env_id: the env whose runs these are
+    :param runs: ``{algo: {seed: evaluation rows}}``
+    :param metric: ``success_rate`` or ``mean_return``
+    """
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(1, len(runs), figsize=(4 * len(runs), 3.2), sharey=True, squeeze=False)
@@ -462,7 +521,8 @@ def main() -> None:
         return
     if args.overrides and not args.tag:
         parser.error("--set changes the hyperparameters: name the variant with --tag (not mixed with the defaults)")
-    apply_overrides(load_settings(args.algo, args.env, args.hyperparams), args.overrides)  # bad overrides fail here
+    if args.overrides:  # a bad override fails here, not in a worker
+        apply_overrides(load_settings(args.algo, args.env, args.hyperparams), args.overrides)
     jobs = [
         {
             "algo": args.algo,

@@ -51,6 +51,47 @@ def subgoal_due_time(
     return None
 
 
+def episode_timing(model: Any, env: Any, seed: int) -> tuple[list[float], int | None, int]:
+    """
+    One deterministic episode: when its subgoals were due, when the racket first touched the ball, its length.
+
+    Only subgoals whose period ends within the episode count, for both algorithms: HiTS's due times after the
+    episode's last step and HAC's subgoal cut off by the episode's end are left out; HAC's hand-back that uses
+    up the budget is kept.
+
+    :param model: a HiTS or HAC model for Tennis2D-v1
+    :param env: a Tennis2D-v1 env
+    :param seed: the reset seed
+    :return: due times, the contact step (``None`` if the racket never touched the ball), the episode length
+    """
+    from sb3_hits import HiTS
+    from sb3_hits.evaluation import beyond_budget
+
+    is_hits = isinstance(model, HiTS)
+    observation, _ = env.reset(seed=seed)
+    state: tuple[np.ndarray, ...] | None = None
+    due_times: list[float] = []
+    contact_step: int | None = None
+    step = 0
+    while True:
+        action, new_state = model.predict(observation, state=state, deterministic=True)
+        assert new_state is not None
+        # HiTS's call past the budget emits a subgoal that is never pursued; HAC's records the last hand-back.
+        due = None if is_hits and beyond_budget(model, new_state) else subgoal_due_time(is_hits, state, new_state, step)
+        if due is not None:
+            due_times.append(due)
+        if beyond_budget(model, new_state):
+            break
+        state = new_state
+        observation, _, terminated, truncated, info = env.step(action)
+        step += 1
+        if contact_step is None and info.get("racket_hits", 0) > 0:
+            contact_step = step
+        if terminated or truncated:
+            break
+    return [due for due in due_times if due <= step], contact_step, step
+
+
 def timing_differences(model: Any, n_episodes: int, seed: int = 200_000) -> tuple[list[float], int]:
     """
     ``t_a - t_c`` of every subgoal in episodes with a racket contact, and how many episodes had one.
@@ -62,34 +103,12 @@ def timing_differences(model: Any, n_episodes: int, seed: int = 200_000) -> tupl
     import gymnasium as gym
 
     import sb3_hits_envs  # noqa: F401
-    from sb3_hits import HiTS
-    from sb3_hits.evaluation import beyond_budget
 
     env = gym.make("Tennis2D-v1")
-    is_hits = isinstance(model, HiTS)
     differences: list[float] = []
     episodes_with_contact = 0
     for episode in range(n_episodes):
-        observation, _ = env.reset(seed=seed + episode)
-        state: tuple[np.ndarray, ...] | None = None
-        due_times: list[float] = []
-        contact_step: int | None = None
-        step = 0
-        while True:
-            action, new_state = model.predict(observation, state=state, deterministic=True)
-            assert new_state is not None
-            if beyond_budget(model, new_state):
-                break
-            due = subgoal_due_time(is_hits, state, new_state, step)
-            if due is not None:
-                due_times.append(due)
-            state = new_state
-            observation, _, terminated, truncated, info = env.step(action)
-            step += 1
-            if contact_step is None and info.get("racket_hits", 0) > 0:
-                contact_step = step
-            if terminated or truncated:
-                break
+        due_times, contact_step, _ = episode_timing(model, env, seed + episode)
         if contact_step is not None:
             episodes_with_contact += 1
             differences += [due - contact_step for due in due_times]
@@ -97,7 +116,11 @@ def timing_differences(model: Any, n_episodes: int, seed: int = 200_000) -> tupl
 
 
 def load_run(run: str) -> Any:
-    """The model of a Tennis2D reproduction run (``hits_seed0``, ``hac_seed1``, ...)."""
+    """
+    The model of a Tennis2D reproduction run.
+
+    :param run: its name, e.g. ``hits_seed0`` or ``hac_seed1``
+    """
     from sb3_hits import HAC, HiTS
 
     path = RESULTS / "checkpoints" / run / "model.zip"
@@ -107,8 +130,13 @@ def load_run(run: str) -> Any:
     return model_class.load(path)
 
 
-def plot(results: dict[str, dict[str, Any]]) -> None:
-    """One histogram of ``t_a - t_c`` per algorithm."""
+def plot(results: dict[str, dict[str, Any]], episode_length: int) -> None:
+    """
+    One histogram of ``t_a - t_c`` per algorithm.
+
+    :param results: per algorithm, the pooled differences and the number of episodes with contact
+    :param episode_length: T, the range of the differences (±T)
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -116,7 +144,7 @@ def plot(results: dict[str, dict[str, Any]]) -> None:
 
     figure, axes = plt.subplots(1, len(results), figsize=(4.5 * len(results), 3.2), squeeze=False)
     for axis, (algo, result) in zip(axes[0], sorted(results.items())):
-        axis.hist(result["differences"], bins=np.arange(-300, 301, 10), color="tab:blue")
+        axis.hist(result["differences"], bins=np.arange(-episode_length, episode_length + 1, 10), color="tab:blue")
         axis.axvline(0.0, color="black", lw=0.8)
         axis.set(
             title=f"{algo} ({result['episodes_with_contact']} episodes with contact)",
@@ -125,6 +153,7 @@ def plot(results: dict[str, dict[str, Any]]) -> None:
         )
     figure.tight_layout()
     figure.savefig(RESULTS / "timing.png", dpi=120)
+    plt.close(figure)
 
 
 def main() -> None:
@@ -148,7 +177,11 @@ def main() -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     command = "python benchmarks/tennis_timing.py --runs " + " ".join(args.runs) + f" --episodes {args.episodes}"
     (RESULTS / "timing.json").write_text(json.dumps({"command": command, "results": results}, indent=1) + "\n")
-    plot(results)
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+
+    plot(results, int(gym.spec("Tennis2D-v1").max_episode_steps or 500))
 
 
 if __name__ == "__main__":

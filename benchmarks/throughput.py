@@ -211,17 +211,30 @@ def run_configuration(algo: str, env_id: str, learner_name: str, n_envs: int, st
         "level_dims": [level_dims(learner) for learner in learners],
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "same_process_update_over_floor": [
-            same_process_ratio(learner, ENV_SETTINGS[env_id]["net_arch"]) for learner in learners
+            same_process_ratio(learner, ENV_SETTINGS[env_id]["net_arch"], train_call_steps(algo, env_id))
+            for learner in learners
         ],
     }
 
 
-def same_process_ratio(learner: Any, net_arch: list[int], chunk: int = 64, rounds: int = 6) -> float:
+def train_call_steps(algo: str, env_id: str) -> int:
+    """Gradient steps per ``train`` call in the timed runs (each level's share of ``TRAIN_FREQ`` env steps)."""
+    per_call = round(ENV_SETTINGS[env_id]["gradient_steps_per_level"] * TRAIN_FREQ)
+    return 2 * per_call if algo == "sac" else per_call
+
+
+def same_process_ratio(learner: Any, net_arch: list[int], chunk: int, rounds: int = 6) -> float:
     """
     One learner's ``train`` (sampling included) against the floor update of its size, alternated in this process.
 
     Both see the same CPU state (caches, frequency, other load), so the ratio isolates the update path; the
     best round of each is compared.
+
+    :param learner: one level's learner (or the SAC+HER model)
+    :param net_arch: hidden layer widths of the floor's networks
+    :param chunk: gradient steps per ``train`` call, as in the timed run
+    :param rounds: alternations
+    :return: best ``train`` time over best floor time for ``chunk`` steps
     """
     dims = level_dims(learner)
     floor = floor_update(
@@ -456,9 +469,9 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
         "counted over all levels (`grad/step`, measured). Split = % of wall-clock in updates / buffer sampling /",
         "policy inference / env steps / the rest. `update` = ms per gradient step including sampling; `floor` = the",
         "pure-torch update of the same size (mean over levels, weighted by each level's gradient steps), timed in its",
-        "own process. `same process` = each level's `train` (64 steps, sampling included) against 64 floor steps of",
-        "its size, alternated in the run's process after the timed steps (best of 6 rounds each): the update path",
-        "alone, under the same CPU conditions.",
+        "own process. `same process` = each level's `train` call (as many steps as in the timed run, sampling",
+        "included) against as many floor steps of its size, alternated in the run's process after the timed steps",
+        "(best of 6 rounds each): the update path alone, under the same CPU conditions.",
         "",
     ]
     for env_id in ENV_SETTINGS:
@@ -488,7 +501,7 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
             ratio = f"{run['steps_per_second'] / baseline['steps_per_second']:.2f}" if baseline else "–"
             floor_ms = weighted_floor(run, floors.get(env_id, []))
             floor_ratio = f"{run['update_ms_per_gradient_step'] / floor_ms:.2f}" if floor_ms else "–"
-            same_process = " / ".join(f"{ratio:.2f}" for ratio in run.get("same_process_update_over_floor", []))
+            same_process = " / ".join(f"{value:.2f}" for value in run.get("same_process_update_over_floor", []))
             lines.append(
                 f"| {run['algo']} | {run['learner']} | {run['n_envs']} | {run['steps_per_second']:.0f} | {ratio} | "
                 f"{run['gradient_steps_per_env_step']:.2f} | {run['update_ms_per_gradient_step']:.2f} | "

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import pathlib
+import shlex
 import sys
 
 import numpy as np
@@ -22,16 +24,39 @@ def test_overrides_set_top_level_and_nested_values_without_touching_the_input() 
     assert settings == {"subgoal_budget": 10, "learner_kwargs": {"batch_size": 512, "tau": 0.02}}
 
 
+def test_overrides_read_yaml_1_1_exponent_strings_as_floats() -> None:
+    changed = reproduce.apply_overrides({}, ["learning_rate=1e-3", "ent_coef=5E-2", "name=abc", "net=[64, 64]"])
+    assert changed == {"learning_rate": 0.001, "ent_coef": 0.05, "name": "abc", "net": [64, 64]}
+
+
+def test_recorded_command_survives_the_shell() -> None:
+    job = {"algo": "hits", "env": "Platforms-v1", "seed": 2, "steps": 1000, "eval_every": 500, "eval_episodes": 3}
+    override = "learner_kwargs.policy_kwargs={net_arch: [64, 64]}"
+    command = reproduce.command_of({**job, "tag": "wide", "overrides": [override]})
+    assert shlex.split(command)[-4:] == ["--tag", "wide", "--set", override]
+
+
 @pytest.mark.parametrize(("override", "message"), [("subgoal_budget", "not KEY=VALUE"), ("w.x=1", "not a nested")])
 def test_bad_overrides_name_the_problem(override: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         reproduce.apply_overrides({"w": 2.0}, [override])
 
 
-def test_budget_sweep_reuses_the_main_runs_for_the_files_own_budget() -> None:
-    assert budget_sweep.budget_tag("hits", "Platforms-v1", 10) == ""
-    assert budget_sweep.budget_tag("hits", "Platforms-v1", 20) == "budget20"
-    assert budget_sweep.budget_tag("hac", "Platforms-v1", 5) == "budget5"
+def test_budget_sweep_runs_every_budget_as_its_own_variant() -> None:
+    args = argparse.Namespace(
+        algos=["hits"], env="Platforms-v1", budgets=[5, 10], seeds=[0], steps=100, eval_every=50, eval_episodes=1
+    )
+    jobs = budget_sweep.sweep_jobs(args)
+    assert [(job["tag"], job["overrides"]) for job in jobs] == [
+        ("budget5", ["subgoal_budget=5"]),
+        ("budget10", ["subgoal_budget=10"]),
+    ]
+
+
+def test_budget_sweep_refuses_an_env_whose_time_scale_is_fixed() -> None:
+    budget_sweep.check_budget_scales_time("hits", "Platforms-v1")
+    with pytest.raises(ValueError, match=r"fixes delta_t_max=50\.0"):
+        budget_sweep.check_budget_scales_time("hits", "MomentumGate-v1")
 
 
 def hits_state(time_left: float, used: int) -> tuple[np.ndarray, ...]:
@@ -54,3 +79,23 @@ def test_hac_subgoal_ends_at_the_step_the_lower_level_hands_control_back() -> No
     assert tennis_timing.subgoal_due_time(False, None, hac_state(1, 0), 0) is None
     assert tennis_timing.subgoal_due_time(False, hac_state(3, 0), hac_state(4, 0), 3) is None
     assert tennis_timing.subgoal_due_time(False, hac_state(4, 0), hac_state(1, 1), 7) == 7.0
+
+
+def test_episode_timing_records_every_budgeted_subgoal_with_the_real_predict_states() -> None:
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HAC, HiTS
+
+    env = gym.make("Tennis2D-v1")
+    hac = HAC("MultiInputPolicy", "Tennis2D-v1", n_levels=2, subgoal_budget=8, max_actions=50, seed=0)
+    due_times, _, length = tennis_timing.episode_timing(hac, env, seed=0)
+    # An untrained lower level reaches none of its subgoals: each hands back after its 50 actions.
+    assert due_times == [50.0 * k for k in range(1, 9)]
+    assert length == 400
+
+    hits = HiTS("MultiInputPolicy", "Tennis2D-v1", subgoal_budget=8, seed=0)
+    due_times, _, length = tennis_timing.episode_timing(hits, env, seed=0)
+    assert len(due_times) == 8 and np.all(np.diff(due_times) > 0)
+    # The episode ends when the eighth timed subgoal's time runs out: after ceil(its due time) steps.
+    assert length == int(np.ceil(due_times[-1]))
