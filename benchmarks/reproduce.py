@@ -82,7 +82,8 @@ def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> d
 
 def apply_overrides(settings: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """
-    ``settings`` with ``KEY=VALUE`` overrides applied; values are read as YAML, dotted keys reach nested dicts.
+    ``settings`` with ``KEY=VALUE`` overrides applied; values are read as YAML, dotted keys reach nested settings,
+    integers index lists (HAC's ``level_kwargs.1.target_entropy=-13.2``).
 
     Numbers such as ``1e-3``, which YAML 1.1 reads as strings, become floats.
 
@@ -98,13 +99,36 @@ def apply_overrides(settings: dict[str, Any], overrides: list[str]) -> dict[str,
         if not separator or not key:
             raise ValueError(f"Override {override!r} is not KEY=VALUE (e.g. subgoal_budget=20).")
         *parents, leaf = key.split(".")
-        target = settings
+        target: Any = settings
         for parent in parents:
-            target = target.setdefault(parent, {})
-            if not isinstance(target, dict):
-                raise ValueError(f"Override {override!r}: {parent!r} is not a nested setting.")
-        target[leaf] = _parse_value(yaml.safe_load(text))
+            target = _child(target, parent, override)
+        if isinstance(target, list):
+            target[_list_index(target, leaf, override)] = _parse_value(yaml.safe_load(text))
+        else:
+            target[leaf] = _parse_value(yaml.safe_load(text))
     return settings
+
+
+def _child(container: Any, name: str, override: str) -> Any:
+    """The nested setting ``name`` of a dict (created if missing) or list (by index)."""
+    if isinstance(container, list):
+        child = container[_list_index(container, name, override)]
+    elif isinstance(container, dict):
+        child = container.setdefault(name, {})
+    else:
+        child = None
+    if not isinstance(child, (dict, list)):
+        raise ValueError(f"Override {override!r}: {name!r} is not a nested setting.")
+    return child
+
+
+def _list_index(container: list[Any], name: str, override: str) -> int:
+    """``name`` as an index into ``container``, with an error naming the valid range."""
+    if not name.isdigit() or int(name) >= len(container):
+        raise ValueError(
+            f"Override {override!r}: {name!r} must index a list of {len(container)} (0 to {len(container) - 1})."
+        )
+    return int(name)
 
 
 def _parse_value(value: Any) -> Any:

@@ -29,6 +29,14 @@ def test_overrides_read_yaml_1_1_exponent_strings_as_floats() -> None:
     assert changed == {"learning_rate": 0.001, "ent_coef": 0.05, "name": "abc", "net": [64, 64]}
 
 
+def test_overrides_index_lists_of_per_level_settings() -> None:
+    settings = {"level_kwargs": [{"ent_coef": 0.1}, {"ent_coef": "auto"}]}
+    changed = reproduce.apply_overrides(settings, ["level_kwargs.1.target_entropy=-13.2"])
+    assert changed == {"level_kwargs": [{"ent_coef": 0.1}, {"ent_coef": "auto", "target_entropy": -13.2}]}
+    with pytest.raises(ValueError, match="must index a list of 2"):
+        reproduce.apply_overrides(settings, ["level_kwargs.2.ent_coef=0.5"])
+
+
 def test_recorded_command_survives_the_shell() -> None:
     job = {"algo": "hits", "env": "Platforms-v1", "seed": 2, "steps": 1000, "eval_every": 500, "eval_episodes": 3}
     override = "learner_kwargs.policy_kwargs={net_arch: [64, 64]}"
