@@ -39,7 +39,7 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-# Models and RNG states (small) are committed beside the results, so that a later session on a fresh clone can
+# Models and RNG states (small) are committed beside the results, so that a later run on a fresh clone can
 # resume; replay buffers (hundreds of MB at the paper's sizes) stay on this machine only.
 CHECKPOINTS = ROOT / "benchmarks" / "checkpoints"
 HYPERPARAMS = ROOT / "rl_zoo_hyperparams"
