@@ -32,6 +32,7 @@ import pathlib
 import pickle
 import random
 import shlex
+import shutil
 import time
 from typing import Any
 
@@ -236,11 +237,20 @@ def save_checkpoint(model: Any, folder: pathlib.Path) -> None:
     # SB3 samples replay batches from NumPy's global generator: its state is part of the run.
     rng = {"numpy": np.random.get_state(), "torch": th.get_rng_state(), "python": random.getstate()}  # noqa: NPY002
     (staging / "rng.pkl").write_bytes(pickle.dumps(rng))
+    # Swap by renames only: a process killed at any point leaves `folder` or `folder.old` whole.
+    previous = folder.with_name(folder.name + ".old")
     if folder.exists():
-        for path in folder.iterdir():
-            path.unlink()
-        folder.rmdir()
+        folder.rename(previous)
     staging.rename(folder)
+    if previous.exists():
+        shutil.rmtree(previous)
+
+
+def recover_checkpoint(folder: pathlib.Path) -> None:
+    """Put back the previous checkpoint if a save was killed between its two renames."""
+    previous = folder.with_name(folder.name + ".old")
+    if not folder.exists() and previous.exists():
+        previous.rename(folder)
 
 
 def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path, learner: str) -> Any:
@@ -280,6 +290,7 @@ def run_seed(job: dict[str, Any]) -> str:
     algo, env_id, seed = job["algo"], job["env"], job["seed"]
     folder, csv_path = run_paths(algo, env_id, seed, job.get("tag", ""))
     csv_path.parent.mkdir(parents=True, exist_ok=True)
+    recover_checkpoint(folder)
     if (folder / "model.zip").exists():
         record = json.loads(csv_path.with_suffix(".json").read_text())
         warn_if_settings_differ(record, job)

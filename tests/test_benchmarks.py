@@ -107,3 +107,16 @@ def test_episode_timing_records_every_budgeted_subgoal_with_the_real_predict_sta
     assert len(due_times) == 8 and np.all(np.diff(due_times) > 0)
     # The episode ends when the eighth timed subgoal's time runs out: after ceil(its due time) steps.
     assert length == int(np.ceil(due_times[-1]))
+
+
+def test_a_checkpoint_swap_killed_between_its_renames_is_recovered(tmp_path: pathlib.Path) -> None:
+    folder = tmp_path / "hits_seed0"
+    previous = tmp_path / "hits_seed0.old"
+    previous.mkdir()
+    (previous / "model.zip").write_text("previous")
+    reproduce.recover_checkpoint(folder)
+    assert (folder / "model.zip").read_text() == "previous" and not previous.exists()
+    # A whole checkpoint is never replaced by an older one.
+    previous.mkdir()
+    reproduce.recover_checkpoint(folder)
+    assert (folder / "model.zip").read_text() == "previous" and previous.exists()
