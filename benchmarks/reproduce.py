@@ -294,6 +294,7 @@ def run_seed(job: dict[str, Any]) -> str:
     if (folder / "model.zip").exists():
         record = json.loads(csv_path.with_suffix(".json").read_text())
         warn_if_settings_differ(record, job)
+        record_target(record, job["steps"], csv_path.with_suffix(".json"))
         # Runs recorded before FastSAC existed ran on SB3's SAC.
         model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"))
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
@@ -345,6 +346,23 @@ def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None
                 f"command's {asked[key]!r} is ignored (name another variant with --tag to change it)",
                 flush=True,
             )
+
+
+def record_target(record: dict[str, Any], steps: int, record_path: pathlib.Path) -> None:
+    """
+    A run resumed to another step count: the record (and the command the table lists) names the new target, with
+    the settings the run started with.
+
+    :param record: the run's json record
+    :param steps: this command's ``--steps``
+    :param record_path: where the record is kept
+    """
+    if record.get("steps") == steps:
+        return
+    record["steps"] = steps
+    # Runs recorded before FastSAC existed ran on SB3's SAC and recorded no learner.
+    record["command"] = command_of({**record, "learner": record.get("learner", "SAC")})
+    record_path.write_text(json.dumps(record, default=str) + "\n")
 
 
 def command_of(job: dict[str, Any]) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 import shlex
 import sys
@@ -120,3 +121,23 @@ def test_a_checkpoint_swap_killed_between_its_renames_is_recovered(tmp_path: pat
     previous.mkdir()
     reproduce.recover_checkpoint(folder)
     assert (folder / "model.zip").read_text() == "previous" and previous.exists()
+
+
+def test_a_run_resumed_to_more_steps_records_the_new_command_with_its_original_settings(
+    tmp_path: pathlib.Path,
+) -> None:
+    record = {
+        "algo": "hits", "env": "Drawbridge-v1", "seed": 0, "steps": 100000, "eval_every": 10000, "eval_episodes": 5,
+        "tag": "fastsac", "learner": "SAC", "overrides": ["tau=0.1"], "hyperparams": None,
+    }  # fmt: skip
+    path = tmp_path / "hits-fastsac_seed0.json"
+    reproduce.record_target(record, 500000, path)
+    saved = json.loads(path.read_text())
+    assert saved["steps"] == 500000
+    assert saved["command"] == (
+        "python benchmarks/reproduce.py run --algo hits --env Drawbridge-v1 --seeds 0 --steps 500000 "
+        "--eval-every 10000 --eval-episodes 5 --learner SAC --tag fastsac --set tau=0.1"
+    )
+    path.unlink()
+    reproduce.record_target(saved, 500000, path)
+    assert not path.exists()  # same target: the record is left as it is
