@@ -18,7 +18,8 @@ and needs a ``--tag``. Overrides, ``--learner`` and ``--hyperparams`` shape new 
 with the settings saved in its model (and says so if the command asks for others). ``report`` reads every run's
 CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds, ``curves.png``),
 each seed's curve (``seeds.png``, the paper's Fig. S2) and a markdown table; ``overview`` draws every env's main
-runs in one figure (``benchmarks/results/overview.png``).
+runs in one figure (``benchmarks/results/overview.png``); ``learners`` compares an algorithm's runs trained with
+FastSAC and with SB3's SAC (``<env>/learners.png``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import random
 import shlex
 import shutil
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -460,7 +462,7 @@ def report(env_id: str) -> None:
     print("\n".join(table))
 
 
-def mean_curve(seeds: dict[int, list[dict[str, float]]], metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def mean_curve(seeds: Mapping[Any, list[dict[str, float]]], metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     Mean and std over seeds of ``metric``, up to the last evaluation every seed has reached.
 
@@ -511,6 +513,80 @@ def overview() -> None:
     figure.savefig(RESULTS / "overview.png", dpi=110)
     plt.close(figure)
     print(f"wrote {RESULTS / 'overview.png'} ({', '.join(env_ids)})")
+
+
+def runs_by_learner(env_id: str, algo: str) -> dict[str, dict[str, list[dict[str, float]]]]:
+    """
+    The runs of ``algo`` on an env (any tag) that kept the hyperparameter file's settings, grouped by learner.
+
+    :param env_id: the env
+    :param algo: ``hits``, ``hac``, ``hac_time`` or ``sac``
+    :return: ``{learner: {run name: evaluation rows}}``
+    """
+    groups: dict[str, dict[str, list[dict[str, float]]]] = {}
+    for name, seeds in read_runs(env_id).items():
+        if name.split("-")[0] != algo:
+            continue
+        for seed, rows in seeds.items():
+            record = json.loads((RESULTS / env_id / f"{name}_seed{seed}.json").read_text())
+            if record.get("overrides") or record.get("hyperparams"):
+                continue  # other hyperparameters: not a comparison of learners
+            groups.setdefault(record.get("learner", "SAC"), {})[f"{name}_seed{seed}"] = rows
+    return groups
+
+
+def compare_learners(env_id: str, algo: str) -> None:
+    """
+    Write ``<env>/learners.png`` and ``learners.md``: the same algorithm and settings trained with FastSAC and with
+    SB3's SAC, mean ± std over runs and each run, so that a difference can be read against the seed noise.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = runs_by_learner(env_id, algo)
+    if len(groups) < 2:
+        raise SystemExit(f"{algo} on {env_id} has runs with {sorted(groups) or 'no'} learner(s): need two to compare.")
+    metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
+    common = min(len(rows) for runs in groups.values() for rows in runs.values())
+    figure, axis = plt.subplots(figsize=(6.5, 4))
+    table = [
+        f"# {env_id}, {algo}: FastSAC against SB3's SAC ({metric.replace('_', ' ')}, deterministic policies)",
+        "",
+        "Same hyperparameter file, only the levels' learner differs. Produced by "
+        f"`python benchmarks/reproduce.py learners --env {env_id} --algo {algo}` from the runs below.",
+        "",
+        "| learner | runs | steps reached | mean ± std over runs at the last evaluation all runs reached | "
+        "each run's mean over the evaluations up to then | mean ± std of those |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (learner, runs), color in zip(sorted(groups.items()), ("tab:blue", "tab:red", "tab:green")):
+        steps, mean, std = mean_curve(runs, metric)
+        axis.plot(steps, mean, color=color, label=f"{learner} ({len(runs)} runs)")
+        axis.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15)
+        for rows in runs.values():
+            axis.plot([row["steps"] for row in rows], [row[metric] for row in rows], color=color, lw=0.6, alpha=0.5)
+        # The table compares the learners over the steps every run of both has reached.
+        shared = {name: rows[:common] for name, rows in runs.items()}
+        shared_steps, shared_mean, shared_std = mean_curve(shared, metric)
+        run_means = [float(np.mean([row[metric] for row in rows])) for rows in shared.values()]
+        reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in runs.values())
+        per_run = ", ".join(f"{value:.3f}" for value in run_means)
+        table.append(
+            f"| {learner} | {', '.join(runs)} | {reached} "
+            f"| {shared_mean[-1]:.3f} ± {shared_std[-1]:.3f} at {int(shared_steps[-1]):,} "
+            f"| {per_run} | {np.mean(run_means):.3f} ± {np.std(run_means):.3f} |"
+        )
+    axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=f"{env_id}: {algo}, FastSAC vs SB3 SAC")
+    axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    axis.grid(alpha=0.3)
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(RESULTS / env_id / "learners.png", dpi=120)
+    plt.close(figure)
+    (RESULTS / env_id / "learners.md").write_text("\n".join([*table, ""]))
+    print("\n".join(table))
 
 
 def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], metric: str) -> None:
@@ -565,7 +641,13 @@ def main() -> None:
     summary = commands.add_parser("report", help="plot and tabulate an env's runs")
     summary.add_argument("--env", required=True)
     commands.add_parser("overview", help="one figure with a panel per env (main runs, the paper's values)")
+    learners = commands.add_parser("learners", help="compare an algorithm's runs trained with FastSAC and SB3 SAC")
+    learners.add_argument("--env", required=True)
+    learners.add_argument("--algo", default="hits", choices=["hits", "hac", "hac_time", "sac"])
     args = parser.parse_args()
+    if args.command == "learners":
+        compare_learners(args.env, args.algo)
+        return
     if args.command == "report":
         report(args.env)
         return

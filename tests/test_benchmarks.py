@@ -141,3 +141,33 @@ def test_a_run_resumed_to_more_steps_records_the_new_command_with_its_original_s
     path.unlink()
     reproduce.record_target(saved, 500000, path)
     assert not path.exists()  # same target: the record is left as it is
+
+
+def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_steps(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    folder = tmp_path / "MomentumGate-v1"
+    folder.mkdir()
+    runs = {  # name: (learner, overrides, success rates at 1k, 2k, 3k)
+        "hits_seed0": ("FastSAC", [], [0.0, 0.5, 1.0]),
+        "hits_seed1": ("FastSAC", [], [0.5, 0.5]),
+        "hits-sb3sac_seed0": ("SAC", [], [0.0, 0.0, 0.5]),
+        "hits-wide_seed0": ("FastSAC", ["w=2"], [1.0, 1.0, 1.0]),  # other settings: left out
+        "hac_seed0": ("FastSAC", [], [1.0, 1.0, 1.0]),  # another algorithm: left out
+    }
+    for name, (learner, overrides, successes) in runs.items():
+        rows = "".join(f"{1000 * (k + 1)},{value},-1.0,1.0\n" for k, value in enumerate(successes))
+        (folder / f"{name}.csv").write_text("steps,success_rate,mean_return,wall_seconds\n" + rows)
+        (folder / f"{name}.json").write_text(json.dumps({"learner": learner, "overrides": overrides}))
+    groups = reproduce.runs_by_learner("MomentumGate-v1", "hits")
+    assert {learner: sorted(names) for learner, names in groups.items()} == {
+        "FastSAC": ["hits_seed0", "hits_seed1"],
+        "SAC": ["hits-sb3sac_seed0"],
+    }
+    reproduce.compare_learners("MomentumGate-v1", "hits")
+    table = (folder / "learners.md").read_text()
+    # Shared steps: 1k and 2k. FastSAC at 2k: 0.5 and 0.5; per-run means 0.25 and 0.5 -> 0.375 ± 0.125.
+    assert "| 0.500 ± 0.000 at 2,000 | 0.250, 0.500 | 0.375 ± 0.125 |" in table
+    assert "| 0.000 ± 0.000 at 2,000 | 0.000 | 0.000 ± 0.000 |" in table
+    assert (folder / "learners.png").exists()
