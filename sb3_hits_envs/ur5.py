@@ -18,7 +18,16 @@ MAX_SPEED = 4.0
 """Joint velocities are clipped to ±MAX_SPEED in subgoals."""
 GOAL_LOW = np.array([-np.pi, -np.pi / 4.0, -np.pi / 4.0])
 GOAL_HIGH = np.array([np.pi, 0.0, np.pi / 4.0])
-"""Goal joint angles (pan, lift, elbow) are drawn uniformly from [GOAL_LOW, GOAL_HIGH]."""
+"""Goal joint angles (pan, lift, elbow) are drawn uniformly from [GOAL_LOW, GOAL_HIGH], then screened by
+:func:`ur5_goal_is_feasible`."""
+SHOULDER_HEIGHT = 0.089159
+UPPER_ARM_LENGTH = 0.425
+FOREARM_LENGTH = 0.39225
+MIN_GOAL_PAN = np.pi / 4.0
+MIN_GOAL_ELBOW_HEIGHT = 0.05
+MIN_GOAL_WRIST_HEIGHT = 0.15
+"""HAC's UR5 task keeps only goals that turn the arm more than π/4 away from +x and hold the elbow joint
+above 0.05 m and the wrist above 0.15 m."""
 INITIAL_LIFT = 0.0032
 INITIAL_ELBOW = -0.128
 
@@ -36,18 +45,46 @@ def ur5_achieved_subgoal(observation: np.ndarray) -> np.ndarray:
     return np.concatenate([angles, speeds], axis=-1).astype(np.float32)
 
 
+def ur5_joint_heights(goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Heights of the elbow joint and the wrist for joint angles (pan, lift, elbow): the pan does not change them.
+
+    :param goal: joint angles of shape ``(..., 3)``
+    :return: elbow heights and wrist heights, each of shape ``(...)``
+    """
+    goal = np.asarray(goal, dtype=np.float64)
+    lift, elbow = goal[..., 1], goal[..., 2]
+    elbow_height = SHOULDER_HEIGHT - UPPER_ARM_LENGTH * np.sin(lift)
+    return elbow_height, elbow_height - FOREARM_LENGTH * np.sin(lift + elbow)
+
+
+def ur5_goal_is_feasible(goal: np.ndarray) -> np.ndarray:
+    """
+    Whether goal joint angles belong to HAC's UR5 task: ``|pan| > π/4``, elbow above 0.05 m, wrist above 0.15 m.
+
+    :param goal: joint angles of shape ``(..., 3)``
+    :return: booleans of shape ``(...)``
+    """
+    elbow_height, wrist_height = ur5_joint_heights(goal)
+    pan = np.asarray(goal)[..., 0]
+    return (np.abs(pan) > MIN_GOAL_PAN) & (elbow_height > MIN_GOAL_ELBOW_HEIGHT) & (wrist_height > MIN_GOAL_WRIST_HEIGHT)
+
+
 class UR5ReacherEnv(MujocoGoalEnv):
     """
     HAC's UR5 reacher: the shoulder pan, shoulder lift and elbow joints of a UR5 (link masses 3.7, 8.393,
     2.275; joint damping 10), each driven by a velocity servo with force ``10·ctrl - 10·q̇`` limited to ±150.
     Each action is held for 15 MuJoCo steps of 2 ms; ``UR5Reacher-v1`` truncates after T = 600 actions.
 
-    At zero angles the arm points horizontally along +x; negative shoulder-lift angles raise the upper arm.
+    At zero angles the arm points horizontally along +x; negative shoulder-lift angles raise the upper arm. The
+    links collide with the floor and with each other, so the arm rests on the floor when it sags and cannot spin
+    its elbow through it.
 
     * ``observation`` (6): ``[q_pan, q_lift, q_elbow, q̇_pan, q̇_lift, q̇_elbow]`` (raw joint positions,
       not wrapped, and velocities)
     * ``achieved_goal`` (3): the joint angles wrapped to [-π, π)
-    * ``desired_goal`` (3): drawn from [-π, π] × [-π/4, 0] × [-π/4, π/4]
+    * ``desired_goal`` (3): drawn from [-π, π] × [-π/4, 0] × [-π/4, π/4], redrawn until
+      :func:`ur5_goal_is_feasible` (pan beyond ±π/4, elbow above 0.05 m, wrist above 0.15 m)
     * action (3): servo controls in [-3.15, 3.15] × [-5, 5] × [-3.15, 3.15]
     * reward 0 and ``terminated`` when every angle is within 10° of the goal (differences wrapped), else -1
     * subgoal: 3 wrapped angles and 3 velocities clipped to ±4, space [-π, π]³ × [-4, 4]³, thresholds 10°
@@ -123,9 +160,16 @@ class UR5ReacherEnv(MujocoGoalEnv):
         if options is not None and options.get("goal") is not None:
             self.goal = np.asarray(options["goal"], dtype=np.float64).reshape(3).copy()
         else:
-            self.goal = self.np_random.uniform(GOAL_LOW, GOAL_HIGH)
+            self.goal = self._sample_goal()
         observation = self._get_obs()
         return observation, {"is_success": bool(self.compute_reward(observation["achieved_goal"], self.goal) == 0.0)}
+
+    def _sample_goal(self) -> np.ndarray:
+        """Draw goals from the box until one is feasible (about half are)."""
+        while True:
+            goal = self.np_random.uniform(GOAL_LOW, GOAL_HIGH)
+            if ur5_goal_is_feasible(goal):
+                return goal
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """

@@ -2,12 +2,11 @@
      (shoulder pan, shoulder lift, elbow) with the arm's published kinematic offsets and link inertias;
      links are capsules. Each joint is driven by a velocity servo: force = 10 ctrl - 10 qdot, clamped to
      +-150, on top of joint damping 10. At qpos = 0 the arm points horizontally along +x; negative
-     shoulder-lift angles raise it. Contacts are off: the arm moves freely (the floor is only drawn). -->
+     shoulder-lift angles raise it. As in HAC's UR5 task the links collide with the floor and with each other
+     (MuJoCo skips parent-child pairs), so the arm cannot swing through the floor or spin its elbow freely. -->
 <mujoco model="ur5_reacher">
   <compiler angle="radian"/>
-  <option timestep="0.002" gravity="0 0 -9.81">
-    <flag contact="disable"/>
-  </option>
+  <option timestep="0.002" gravity="0 0 -9.81" impratio="5" cone="elliptic"/>
   <visual>
     <global offwidth="800" offheight="800"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.55 0.55 0.55"/>
@@ -21,7 +20,7 @@
   </asset>
   <default>
     <joint type="hinge" damping="10"/>
-    <geom contype="0" conaffinity="0" rgba="0.7 0.72 0.75 1"/>
+    <geom condim="4" solref="0.01 1" solimp="0.99 0.99 0.01" rgba="0.7 0.72 0.75 1"/>
     <velocity kv="10" ctrllimited="true" forcelimited="true" forcerange="-150 150"/>
   </default>
   <worldbody>
@@ -53,6 +52,10 @@
       </body>
     </body>
   </worldbody>
+  <contact>
+    <!-- The shoulder turns on its mount: the world's geoms are not its parent in MuJoCo's contact filter. -->
+    <exclude body1="world" body2="shoulder_link"/>
+  </contact>
   <actuator>
     <velocity name="shoulder_pan" joint="shoulder_pan" ctrlrange="-3.15 3.15"/>
     <velocity name="shoulder_lift" joint="shoulder_lift" ctrlrange="-5 5"/>

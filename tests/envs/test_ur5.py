@@ -5,7 +5,12 @@ from __future__ import annotations
 import time
 
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
-from sb3_hits_envs.ur5 import UR5ReacherEnv, ur5_achieved_subgoal  # isort: skip
+from sb3_hits_envs.ur5 import (  # isort: skip
+    UR5ReacherEnv,
+    ur5_achieved_subgoal,
+    ur5_goal_is_feasible,
+    ur5_joint_heights,
+)
 
 import gymnasium as gym
 import mujoco
@@ -55,7 +60,7 @@ def test_model_matches_spec() -> None:
     np.testing.assert_allclose(model.body_mass[1:], [3.7, 8.393, 2.275])
     np.testing.assert_allclose(model.dof_damping, [10.0, 10.0, 10.0])
     np.testing.assert_allclose(model.actuator_forcerange, [[-150.0, 150.0]] * 3)
-    assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
     env._set_state(np.zeros(3), np.zeros(3))
     # Joint anchors: shoulder at height 0.089159, lift offset (0, 0.13585, 0), forearm offset (0, -0.1197, 0.425)
     # along the horizontal upper arm.
@@ -73,15 +78,27 @@ def test_model_matches_spec() -> None:
 def test_gravity_and_servo_directions() -> None:
     env = UR5ReacherEnv()
     env.reset(seed=0)
-    # Without control the horizontal arm sags: the shoulder-lift angle grows (negative angles raise the arm).
-    for _ in range(20):
+    assert env.data.ncon == 0  # the start pose touches nothing
+    # Without control the horizontal arm sags (negative lift angles raise it) until it rests on the floor: the
+    # upper arm's capsule (radius 0.045, 0.044 above the floor at the start) stops it near lift 0.1.
+    for _ in range(40):
         obs, *_ = env.step(np.zeros(3, dtype=np.float32))
-    assert obs["observation"][1] > 0.1
-    # A positive pan command turns the arm counter-clockwise about z.
+    assert 0.05 < obs["observation"][1] < 0.2
+    floor = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    assert any(floor in (contact.geom1, contact.geom2) for contact in env.data.contact[: env.data.ncon])
+    np.testing.assert_allclose(obs["observation"][3:], 0.0, atol=1e-3)  # at rest on it
+    # The floor also stops the elbow: driven down at full speed, the forearm pushes the arm up instead of
+    # turning through the floor.
+    env.reset(seed=0)
+    for _ in range(100):
+        obs, *_ = env.step(np.array([0.0, 0.0, 3.15], dtype=np.float32))
+    assert obs["observation"][2] < np.pi / 2 and obs["observation"][1] < 0.0
+    # A positive pan command turns the arm counter-clockwise about z (lifted clear of the floor, whose friction
+    # would hold it).
     env.reset(seed=0)
     start = env.data.qpos[0]
     for _ in range(20):
-        obs, *_ = env.step(np.array([3.15, 0.0, 0.0], dtype=np.float32))
+        obs, *_ = env.step(np.array([3.15, -5.0, 0.0], dtype=np.float32))
     assert obs["observation"][0] - start > 0.5
 
 
@@ -97,8 +114,32 @@ def test_reset_distribution_and_goals() -> None:
     goals = np.array(goals)
     low, high = [-np.pi, -np.pi / 4, -np.pi / 4], [np.pi, 0.0, np.pi / 4]
     assert np.all(goals >= np.array(low, dtype=np.float32)) and np.all(goals <= np.array(high, dtype=np.float32))
-    # Spread over the whole goal box.
-    assert np.all(goals.min(axis=0) < np.array(low) + 0.1) and np.all(goals.max(axis=0) > np.array(high) - 0.1)
+    assert ur5_goal_is_feasible(goals).all()
+    # Spread over the box, less what the screen removes: the wrist above 0.15 m needs a raised forearm
+    # (elbow below -0.157 at lift 0), and no pan within ±π/4.
+    assert np.all(goals.min(axis=0) < np.array(low) + 0.1)
+    assert goals[:, 0].max() > np.pi - 0.1 and goals[:, 1].max() > -0.1 and goals[:, 2].max() > np.pi / 4 - 0.1
+    assert np.abs(goals[:, 0]).min() > np.pi / 4
+    assert np.sum(goals[:, 0] > 0) > 60 and np.sum(goals[:, 0] < 0) > 60
+
+
+def test_goal_screen_uses_the_model_heights() -> None:
+    env = UR5ReacherEnv()
+    wrist = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, "wrist")
+    forearm = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_BODY, "forearm_link")
+    angles = np.random.default_rng(0).uniform([-np.pi, -np.pi, -np.pi], [np.pi, np.pi, np.pi], size=(20, 3))
+    elbow_heights, wrist_heights = ur5_joint_heights(angles)
+    for joint_angles, elbow_height, wrist_height in zip(angles, elbow_heights, wrist_heights):
+        env._set_state(joint_angles, np.zeros(3))
+        assert env.data.xpos[forearm][2] == pytest.approx(elbow_height, abs=1e-6)
+        assert env.data.geom_xpos[wrist][2] == pytest.approx(wrist_height, abs=1e-6)
+    # By hand: lift 0 keeps the elbow at the shoulder's 0.089159 m; elbow -π/6 raises the wrist by
+    # 0.39225 · sin(π/6) = 0.196125 to 0.285284.
+    np.testing.assert_allclose(ur5_joint_heights(np.array([1.0, 0.0, -np.pi / 6])), [0.089159, 0.285284], atol=1e-6)
+    assert ur5_goal_is_feasible(np.array([1.0, 0.0, -np.pi / 6]))
+    assert not ur5_goal_is_feasible(np.array([0.5, 0.0, -np.pi / 6]))  # pan within π/4
+    assert not ur5_goal_is_feasible(np.array([1.0, 0.0, -0.1]))  # wrist at 0.128 m
+    np.testing.assert_array_equal(ur5_goal_is_feasible(np.array([[1.0, 0.0, -0.5], [-1.0, 0.0, 0.5]])), [True, False])
 
 
 def test_compute_reward_batch() -> None:
