@@ -66,8 +66,8 @@ def ur5_goal_is_feasible(goal: np.ndarray) -> np.ndarray:
     :return: booleans of shape ``(...)``
     """
     elbow_height, wrist_height = ur5_joint_heights(goal)
-    pan = np.asarray(goal)[..., 0]
-    return (np.abs(pan) > MIN_GOAL_PAN) & (elbow_height > MIN_GOAL_ELBOW_HEIGHT) & (wrist_height > MIN_GOAL_WRIST_HEIGHT)
+    pan_clear = np.abs(np.asarray(goal)[..., 0]) > MIN_GOAL_PAN
+    return pan_clear & (elbow_height > MIN_GOAL_ELBOW_HEIGHT) & (wrist_height > MIN_GOAL_WRIST_HEIGHT)
 
 
 class UR5ReacherEnv(MujocoGoalEnv):
