@@ -379,7 +379,7 @@ class AntFourRoomsEnv(_mujoco.MujocoRenderMixin, AntMazeEnv):
         mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
         self._tick_shown_subgoal()
         observation = self._get_obs()
-        reward = self.compute_reward(observation["achieved_goal"], observation["desired_goal"])
+        reward = float(self.compute_reward(observation["achieved_goal"], observation["desired_goal"]))
         success = reward == 0.0
         if self.render_mode == "human":
             self.render()

@@ -165,7 +165,7 @@ class BallInCupEnv(_mujoco.MujocoRenderMixin, gym.Env):
         self._task.after_step(self._physics)
         self._tick_shown_subgoal()
         observation = self._get_obs()
-        reward = self.compute_reward(observation["achieved_goal"], observation["desired_goal"])
+        reward = float(self.compute_reward(observation["achieved_goal"], observation["desired_goal"]))
         if self.render_mode == "human":
             self.render()
         return observation, reward, False, False, {"is_success": reward == 1.0}

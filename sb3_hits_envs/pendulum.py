@@ -147,7 +147,7 @@ class PendulumHACEnv(MujocoGoalEnv):
         self._simulate(action)
         self._tick_shown_subgoal()
         observation = self._get_obs()
-        reward = self.compute_reward(observation["achieved_goal"], observation["desired_goal"])
+        reward = float(self.compute_reward(observation["achieved_goal"], observation["desired_goal"]))
         success = reward == 0.0
         if self.render_mode == "human":
             self.render()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -89,7 +89,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         at relative speeds up to about 25 m/s
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     # Timing and world.
     dt = 0.01
@@ -460,8 +460,11 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         points = self._joint_points(joint_angles)
         absolute = np.cumsum(joint_angles)
         polygons = []
-        dims = ((self.rod_width, self.rod_length), (self.rod_width, self.rod_length))
-        dims += ((self.racket_width, self.racket_thickness),)
+        dims = (
+            (self.rod_width, self.rod_length),
+            (self.rod_width, self.rod_length),
+            (self.racket_width, self.racket_thickness),
+        )
         for (x, y), angle, (w, length) in zip(points, absolute, dims):
             up = (-math.sin(angle), math.cos(angle))
             side = (math.cos(angle), math.sin(angle))
