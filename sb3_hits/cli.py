@@ -7,7 +7,7 @@
     sb3-hits plot  --env MomentumGate-v1 --algo hits sac -o curves.png
 
 Runs live in rl-zoo's folders (``<log folder>/<algo>/<env>_<n>/``); hyperparameters come from
-``rl_zoo_hyperparams/<algo>.yml`` unless ``--conf-file`` says otherwise.
+``sb3_hits/hyperparams/<algo>.yml`` (installed with the package) unless ``--conf-file`` says otherwise.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 ALGO_NAMES = ("hits", "hac", "sac")
-HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parent.parent / "rl_zoo_hyperparams"
+HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parent / "hyperparams"  # installed with the package
 
 
 class CliError(Exception):
@@ -63,7 +63,7 @@ def _common(parser: argparse.ArgumentParser, conf: bool = True) -> None:
     parser.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info, 2: debug")
     if conf:
         parser.add_argument(
-            "-conf", "--conf-file", default=None, help="hyperparameter yaml (default: rl_zoo_hyperparams/<algo>.yml)"
+            "-conf", "--conf-file", default=None, help="hyperparameter yaml (default: sb3_hits/hyperparams/<algo>.yml)"
         )
         parser.add_argument(
             "-params",

@@ -24,7 +24,7 @@ from sb3_hits.zoo.samplers import convert_level_params, sample_hac_params, sampl
 from sb3_hits.zoo.storage import open_storage  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-HYPERPARAMS = ROOT / "rl_zoo_hyperparams"
+HYPERPARAMS = ROOT / "sb3_hits" / "hyperparams"
 ALGOS = ("hits", "hac", "sac")
 
 
