@@ -19,7 +19,7 @@ with the settings saved in its model (and says so if the command asks for others
 CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds, ``curves.png``),
 each seed's curve (``seeds.png``, the paper's Fig. S2) and a markdown table; ``overview`` draws every env's main
 runs in one figure (``benchmarks/results/overview.png``); ``learners`` compares an algorithm's runs trained with
-FastSAC and with SB3's SAC (``<env>/learners.png``).
+FastSAC and with SB3's SAC (``<env>/learners.png`` and ``learners.md``).
 """
 
 from __future__ import annotations
@@ -296,6 +296,8 @@ def run_seed(job: dict[str, Any]) -> str:
     if (folder / "model.zip").exists():
         record = json.loads(csv_path.with_suffix(".json").read_text())
         warn_if_settings_differ(record, job)
+        # The evaluation schedule is part of the run: a resumed run keeps its own.
+        job = {**job, "eval_every": record["eval_every"], "eval_episodes": record["eval_episodes"]}
         record_target(record, job["steps"], csv_path.with_suffix(".json"))
         # Runs recorded before FastSAC existed ran on SB3's SAC.
         model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"))
@@ -337,10 +339,12 @@ def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None
     recorded = {
         key: record.get(key, default) for key, default in (("learner", "SAC"), ("overrides", []), ("hyperparams", None))
     }
+    recorded |= {key: record[key] for key in ("eval_every", "eval_episodes")}
     asked = {
         key: job.get(key, default)
         for key, default in (("learner", "FastSAC"), ("overrides", []), ("hyperparams", None))
     }
+    asked |= {key: job[key] for key in ("eval_every", "eval_episodes")}
     for key in recorded:
         if str(recorded[key]) != str(asked[key]):
             print(
@@ -352,15 +356,15 @@ def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None
 
 def record_target(record: dict[str, Any], steps: int, record_path: pathlib.Path) -> None:
     """
-    A run resumed to another step count: the record (and the command the table lists) names the new target, with
-    the settings the run started with.
+    A run resumed to more steps: the record (and the command the table lists) names the new target, with the
+    settings the run started with.
 
     :param record: the run's json record
     :param steps: this command's ``--steps``
     :param record_path: where the record is kept
     """
-    if record.get("steps") == steps:
-        return
+    if steps <= record.get("steps", 0):
+        return  # a smaller target trains nothing more: the record keeps the run's own
     record["steps"] = steps
     # Runs recorded before FastSAC existed ran on SB3's SAC and recorded no learner.
     record["command"] = command_of({**record, "learner": record.get("learner", "SAC")})
@@ -464,15 +468,17 @@ def report(env_id: str) -> None:
 
 def mean_curve(seeds: Mapping[Any, list[dict[str, float]]], metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
-    Mean and std over seeds of ``metric``, up to the last evaluation every seed has reached.
+    Mean and std over seeds of ``metric`` at the evaluation steps every seed has.
 
     :param seeds: ``{seed: evaluation rows}`` of one algorithm
     :param metric: ``success_rate`` or ``mean_return``
     :return: steps, mean, std
     """
-    common = min(len(rows) for rows in seeds.values())
-    steps = np.array([row["steps"] for row in next(iter(seeds.values()))[:common]])
-    values = np.array([[row[metric] for row in rows[:common]] for rows in seeds.values()])
+    by_step = [{int(row["steps"]): row[metric] for row in rows} for rows in seeds.values()]
+    steps = np.array(sorted(set.intersection(*(set(values) for values in by_step))))
+    if len(steps) == 0:
+        raise ValueError("These runs share no evaluation step: their evaluation schedules differ.")
+    values = np.array([[run[step] for step in steps] for run in by_step])
     return steps, values.mean(axis=0), values.std(axis=0)
 
 
@@ -515,41 +521,56 @@ def overview() -> None:
     print(f"wrote {RESULTS / 'overview.png'} ({', '.join(env_ids)})")
 
 
-def runs_by_learner(env_id: str, algo: str) -> dict[str, dict[str, list[dict[str, float]]]]:
+def runs_by_learner(
+    env_id: str, algo: str, tags: list[str] | None = None
+) -> dict[str, dict[str, list[dict[str, float]]]]:
     """
-    The runs of ``algo`` on an env (any tag) that kept the hyperparameter file's settings, grouped by learner.
+    The runs of ``algo`` on an env that kept the hyperparameter file's settings, grouped by learner.
 
     :param env_id: the env
     :param algo: ``hits``, ``hac``, ``hac_time`` or ``sac``
+    :param tags: the run tags to take (``""`` for untagged runs); default every tag
     :return: ``{learner: {run name: evaluation rows}}``
     """
     groups: dict[str, dict[str, list[dict[str, float]]]] = {}
     for name, seeds in read_runs(env_id).items():
-        if name.split("-")[0] != algo:
+        base, _, tag = name.partition("-")
+        if base != algo or (tags is not None and tag not in tags):
             continue
         for seed, rows in seeds.items():
-            record = json.loads((RESULTS / env_id / f"{name}_seed{seed}.json").read_text())
+            record_path = RESULTS / env_id / f"{name}_seed{seed}.json"
+            if not record_path.exists():
+                print(f"{name}_seed{seed}: no record beside its CSV, left out", flush=True)
+                continue
+            record = json.loads(record_path.read_text())
             if record.get("overrides") or record.get("hyperparams"):
                 continue  # other hyperparameters: not a comparison of learners
             groups.setdefault(record.get("learner", "SAC"), {})[f"{name}_seed{seed}"] = rows
     return groups
 
 
-def compare_learners(env_id: str, algo: str) -> None:
+def compare_learners(env_id: str, algo: str, tags: list[str] | None = None) -> None:
     """
     Write ``<env>/learners.png`` and ``learners.md``: the same algorithm and settings trained with FastSAC and with
     SB3's SAC, mean ± std over runs and each run, so that a difference can be read against the seed noise.
+
+    :param env_id: the env
+    :param algo: ``hits``, ``hac``, ``hac_time`` or ``sac``
+    :param tags: the run tags to take (``""`` for untagged runs); default every tag without overrides
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    groups = runs_by_learner(env_id, algo)
+    groups = runs_by_learner(env_id, algo, tags)
     if len(groups) < 2:
         raise SystemExit(f"{algo} on {env_id} has runs with {sorted(groups) or 'no'} learner(s): need two to compare.")
     metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
-    common = min(len(rows) for runs in groups.values() for rows in runs.values())
+    every_run = [rows for runs in groups.values() for rows in runs.values()]
+    common_steps = set.intersection(*({int(row["steps"]) for row in rows} for rows in every_run))
+    if not common_steps:
+        raise SystemExit(f"The {algo} runs on {env_id} share no evaluation step: their schedules differ.")
     figure, axis = plt.subplots(figsize=(6.5, 4))
     table = [
         f"# {env_id}, {algo}: FastSAC against SB3's SAC ({metric.replace('_', ' ')}, deterministic policies)",
@@ -558,7 +579,7 @@ def compare_learners(env_id: str, algo: str) -> None:
         f"`python benchmarks/reproduce.py learners --env {env_id} --algo {algo}` from the runs below.",
         "",
         "| learner | runs | steps reached | mean ± std over runs at the last evaluation all runs reached | "
-        "each run's mean over the evaluations up to then | mean ± std of those |",
+        "each run's mean over the evaluations all runs have | mean ± std of those |",
         "|---|---|---|---|---|---|",
     ]
     for (learner, runs), color in zip(sorted(groups.items()), ("tab:blue", "tab:red", "tab:green")):
@@ -568,7 +589,7 @@ def compare_learners(env_id: str, algo: str) -> None:
         for rows in runs.values():
             axis.plot([row["steps"] for row in rows], [row[metric] for row in rows], color=color, lw=0.6, alpha=0.5)
         # The table compares the learners over the steps every run of both has reached.
-        shared = {name: rows[:common] for name, rows in runs.items()}
+        shared = {name: [row for row in rows if int(row["steps"]) in common_steps] for name, rows in runs.items()}
         shared_steps, shared_mean, shared_std = mean_curve(shared, metric)
         run_means = [float(np.mean([row[metric] for row in rows])) for rows in shared.values()]
         reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in runs.values())
@@ -644,9 +665,12 @@ def main() -> None:
     learners = commands.add_parser("learners", help="compare an algorithm's runs trained with FastSAC and SB3 SAC")
     learners.add_argument("--env", required=True)
     learners.add_argument("--algo", default="hits", choices=["hits", "hac", "hac_time", "sac"])
+    learners.add_argument(
+        "--tags", nargs="+", default=None, help="run tags to compare ('' for untagged runs; default: all)"
+    )
     args = parser.parse_args()
     if args.command == "learners":
-        compare_learners(args.env, args.algo)
+        compare_learners(args.env, args.algo, args.tags)
         return
     if args.command == "report":
         report(args.env)

@@ -165,7 +165,7 @@ class UR5ReacherEnv(MujocoGoalEnv):
         return observation, {"is_success": bool(self.compute_reward(observation["achieved_goal"], self.goal) == 0.0)}
 
     def _sample_goal(self) -> np.ndarray:
-        """Draw goals from the box until one is feasible (about half are)."""
+        """Draw goals from the box until one is feasible (about 60% are)."""
         while True:
             goal = self.np_random.uniform(GOAL_LOW, GOAL_HIGH)
             if ur5_goal_is_feasible(goal):

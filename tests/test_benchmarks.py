@@ -140,7 +140,31 @@ def test_a_run_resumed_to_more_steps_records_the_new_command_with_its_original_s
     )
     path.unlink()
     reproduce.record_target(saved, 500000, path)
-    assert not path.exists()  # same target: the record is left as it is
+    reproduce.record_target(saved, 200000, path)
+    assert not path.exists()  # the same or a smaller target trains nothing more: the record is left as it is
+
+
+def test_a_resumed_run_says_which_of_its_recorded_settings_the_command_cannot_change(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    record = {"learner": "FastSAC", "overrides": [], "hyperparams": None, "eval_every": 10000, "eval_episodes": 5}
+    job = {"algo": "hits", "seed": 0, **record, "eval_every": 20000}
+    reproduce.warn_if_settings_differ(record, job)
+    printed = capsys.readouterr().out
+    assert "recorded eval_every 10000" in printed and "20000" in printed
+    assert "learner" not in printed and "eval_episodes" not in printed
+
+
+def test_mean_curve_lines_runs_up_by_step_not_by_row() -> None:
+    seeds = {
+        0: [{"steps": 1000.0, "m": 0.0}, {"steps": 2000.0, "m": 1.0}, {"steps": 3000.0, "m": 1.0}],
+        1: [{"steps": 2000.0, "m": 0.0}, {"steps": 4000.0, "m": 0.5}],  # another schedule: only 2000 is shared
+    }
+    steps, mean, std = reproduce.mean_curve(seeds, "m")
+    np.testing.assert_array_equal(steps, [2000])
+    np.testing.assert_allclose([mean[0], std[0]], [0.5, 0.5])
+    with pytest.raises(ValueError, match="share no evaluation step"):
+        reproduce.mean_curve({0: seeds[0][:1], 1: seeds[1]}, "m")
 
 
 def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_steps(
@@ -160,10 +184,15 @@ def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_st
         rows = "".join(f"{1000 * (k + 1)},{value},-1.0,1.0\n" for k, value in enumerate(successes))
         (folder / f"{name}.csv").write_text("steps,success_rate,mean_return,wall_seconds\n" + rows)
         (folder / f"{name}.json").write_text(json.dumps({"learner": learner, "overrides": overrides}))
-    groups = reproduce.runs_by_learner("MomentumGate-v1", "hits")
+    (folder / "hits-orphan_seed0.csv").write_text("steps,success_rate,mean_return,wall_seconds\n1000,1.0,-1,1\n")
+    groups = reproduce.runs_by_learner("MomentumGate-v1", "hits")  # the orphan CSV has no record: left out
     assert {learner: sorted(names) for learner, names in groups.items()} == {
         "FastSAC": ["hits_seed0", "hits_seed1"],
         "SAC": ["hits-sb3sac_seed0"],
+    }
+    only_untagged = reproduce.runs_by_learner("MomentumGate-v1", "hits", tags=[""])
+    assert {learner: sorted(names) for learner, names in only_untagged.items()} == {
+        "FastSAC": ["hits_seed0", "hits_seed1"]
     }
     reproduce.compare_learners("MomentumGate-v1", "hits")
     table = (folder / "learners.md").read_text()

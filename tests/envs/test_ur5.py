@@ -116,7 +116,7 @@ def test_reset_distribution_and_goals() -> None:
     assert np.all(goals >= np.array(low, dtype=np.float32)) and np.all(goals <= np.array(high, dtype=np.float32))
     assert ur5_goal_is_feasible(goals).all()
     # Spread over the box, less what the screen removes: the wrist above 0.15 m needs a raised forearm
-    # (elbow below -0.157 at lift 0), and no pan within ±π/4.
+    # (elbow below -0.156 at lift 0), and no pan within ±π/4.
     assert np.all(goals.min(axis=0) < np.array(low) + 0.1)
     assert goals[:, 0].max() > np.pi - 0.1 and goals[:, 1].max() > -0.1 and goals[:, 2].max() > np.pi / 4 - 0.1
     assert np.abs(goals[:, 0]).min() > np.pi / 4
@@ -139,6 +139,10 @@ def test_goal_screen_uses_the_model_heights() -> None:
     assert ur5_goal_is_feasible(np.array([1.0, 0.0, -np.pi / 6]))
     assert not ur5_goal_is_feasible(np.array([0.5, 0.0, -np.pi / 6]))  # pan within π/4
     assert not ur5_goal_is_feasible(np.array([1.0, 0.0, -0.1]))  # wrist at 0.128 m
+    # Lift 0.2 (lowered, outside the goal box) puts the elbow at 0.089159 - 0.425 · sin 0.2 = 0.004724 m: too
+    # low, although the raised forearm holds the wrist at 0.004724 + 0.39225 · sin 1.3 = 0.382680 m.
+    np.testing.assert_allclose(ur5_joint_heights(np.array([1.0, 0.2, -1.5])), [0.004725, 0.382680], atol=1e-6)
+    assert not ur5_goal_is_feasible(np.array([1.0, 0.2, -1.5]))
     np.testing.assert_array_equal(ur5_goal_is_feasible(np.array([[1.0, 0.0, -0.5], [-1.0, 0.0, 0.5]])), [True, False])
 
 
