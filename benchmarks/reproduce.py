@@ -455,15 +455,27 @@ def report(env_id: str) -> None:
         "",
     ]
     table += [f"    {command}" for command in commands]
-    axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=env_id)
+    save_curves(figure, axis, metric, env_id, RESULTS / env_id / "curves.png")
+    write_table(table, RESULTS / env_id / "table.md")
+
+
+def save_curves(figure: Any, axis: Any, metric: str, title: str, path: pathlib.Path) -> None:
+    """Label a learning-curve axis (env steps against ``metric``), save its figure to ``path`` and close it."""
+    import matplotlib.pyplot as plt
+
+    axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=title)
     axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
     axis.grid(alpha=0.3)
     axis.legend()
     figure.tight_layout()
-    figure.savefig(RESULTS / env_id / "curves.png", dpi=120)
+    figure.savefig(path, dpi=120)
     plt.close(figure)
-    (RESULTS / env_id / "table.md").write_text("\n".join([*table, ""]))
-    print("\n".join(table))
+
+
+def write_table(lines: list[str], path: pathlib.Path) -> None:
+    """Write a markdown table to ``path`` and print it."""
+    path.write_text("\n".join([*lines, ""]))
+    print("\n".join(lines))
 
 
 def mean_curve(seeds: Mapping[Any, list[dict[str, float]]], metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -599,15 +611,8 @@ def compare_learners(env_id: str, algo: str, tags: list[str] | None = None) -> N
             f"| {shared_mean[-1]:.3f} ± {shared_std[-1]:.3f} at {int(shared_steps[-1]):,} "
             f"| {per_run} | {np.mean(run_means):.3f} ± {np.std(run_means):.3f} |"
         )
-    axis.set(xlabel="env steps", ylabel=metric.replace("_", " "), title=f"{env_id}: {algo}, FastSAC vs SB3 SAC")
-    axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
-    axis.grid(alpha=0.3)
-    axis.legend()
-    figure.tight_layout()
-    figure.savefig(RESULTS / env_id / "learners.png", dpi=120)
-    plt.close(figure)
-    (RESULTS / env_id / "learners.md").write_text("\n".join([*table, ""]))
-    print("\n".join(table))
+    save_curves(figure, axis, metric, f"{env_id}: {algo}, FastSAC vs SB3 SAC", RESULTS / env_id / "learners.png")
+    write_table(table, RESULTS / env_id / "learners.md")
 
 
 def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], metric: str) -> None:
