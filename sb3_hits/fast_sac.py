@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
@@ -12,8 +13,11 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from torch.nn import functional as F
 
+from sb3_hits.policies import matching_squash_gradient
+
 # Batches drawn per buffer call when the buffer offers `sample_batches` (bounds the memory of one draw).
 SAMPLE_CHUNK = 64
+SQUASHED_CRITIC_LOSSES = ("matching", "mse")
 
 
 class ConcatExtractor(BaseFeaturesExtractor):
@@ -67,11 +71,31 @@ class FastSAC(SAC):
     - argument validation of ``torch.distributions`` is off inside the update loop;
     - losses are logged from one stacked tensor per call instead of one ``.item()`` per step.
 
+    One change concerns critics squashed with :class:`~sb3_hits.policies.LogSigmoidSquash` only (levels whose
+    rewards are ≤ 0): by default their loss backpropagates the matching gradient of the squash, so that a
+    critic whose outputs saturate at 0 is still pulled back to its targets (``squashed_critic_loss="mse"`` keeps
+    the plain gradient). Unsquashed critics are unaffected.
+
     The losses and their order are SB3's; on SB3's buffers so are the random draws, and with ``fused=False`` a
     seeded update matches SB3's SAC up to float rounding of the target update (tested). Batches drawn 64 at a
     time follow the same distribution with different draws. Every SB3 SAC argument is
     accepted; saved models load with either class.
+
+    :param args: SB3 SAC's positional arguments (``policy``, ``env``, ...)
+    :param squashed_critic_loss: ``"matching"`` (default): for a log-sigmoid squashed critic, the gradient of
+        its squared error with respect to the pre-squash output is ``Q - y``; ``"mse"``: the plain gradient
+        ``(Q - y) · sigmoid(-x)``, which vanishes where the critic saturates
+    :param kwargs: SB3 SAC's keyword arguments
     """
+
+    def __init__(self, *args: Any, squashed_critic_loss: str = "matching", **kwargs: Any) -> None:
+        if squashed_critic_loss not in SQUASHED_CRITIC_LOSSES:
+            raise ValueError(
+                f"squashed_critic_loss={squashed_critic_loss!r} is not one of {SQUASHED_CRITIC_LOSSES}: use "
+                "'matching' (gradient Q - y through the critic's squash) or 'mse' (the plain gradient)."
+            )
+        self.squashed_critic_loss = squashed_critic_loss
+        super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
         self.policy_kwargs = dict(self.policy_kwargs)
@@ -169,7 +193,8 @@ class FastSAC(SAC):
             next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
             target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
 
-        current_q_values = self.critic(replay_data.observations, replay_data.actions)
+        with matching_squash_gradient(self.critic, enabled=self.squashed_critic_loss == "matching"):
+            current_q_values = self.critic(replay_data.observations, replay_data.actions)
         critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
         assert isinstance(critic_loss, th.Tensor)
         losses["critic_loss"].append(critic_loss.detach())

@@ -2,11 +2,65 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from torch import nn
+from torch.nn import functional as F
+
+
+class _LogSigmoidMatchingGradient(th.autograd.Function):
+    """``log(sigmoid(x))`` forward; the output's gradient passed to ``x`` unchanged on the way back."""
+
+    @staticmethod
+    def forward(ctx: Any, pre_squash: th.Tensor) -> th.Tensor:
+        return F.logsigmoid(pre_squash)
+
+    @staticmethod
+    def backward(ctx: Any, grad_output: th.Tensor) -> th.Tensor:
+        return grad_output
+
+
+class LogSigmoidSquash(nn.LogSigmoid):
+    """
+    ``log(sigmoid(x))`` on a critic's output, with an optional *matching* gradient for the critic's loss.
+
+    Through the plain squash, the mean squared error's gradient with respect to the pre-squash output ``x`` is
+    ``(Q - y) · sigmoid(-x)``: it vanishes where ``Q`` is near 0, so a critic whose outputs drift there (pushed
+    by the inputs it generalizes from) can no longer be pulled back, whatever its error, and its Q-values stay
+    exactly 0. With ``matching_gradient`` set, the gradient with respect to ``x`` is ``Q - y``: that of the
+    matching loss of the squash, whose minimiser for each input is the same mean target. Where ``Q`` is
+    far below 0, ``sigmoid(-x) ≈ 1`` and the two gradients agree.
+    """
+
+    matching_gradient: bool = False
+
+    def forward(self, input: th.Tensor) -> th.Tensor:
+        if self.matching_gradient:
+            return _LogSigmoidMatchingGradient.apply(input)
+        return F.logsigmoid(input)
+
+
+@contextmanager
+def matching_squash_gradient(critic: nn.Module, enabled: bool = True) -> Iterator[None]:
+    """
+    Within the block, the critic's log-sigmoid squashes record the matching gradient (see
+    :class:`LogSigmoidSquash`); graphs built inside keep it when backpropagated later.
+
+    :param critic: a critic, squashed or not (then the block changes nothing)
+    :param enabled: ``False`` leaves the plain gradient
+    """
+    squashes = [module for module in critic.modules() if isinstance(module, LogSigmoidSquash)] if enabled else []
+    for squash in squashes:
+        squash.matching_gradient = True
+    try:
+        yield
+    finally:
+        for squash in squashes:
+            squash.matching_gradient = False
 
 
 class LogSigmoidCriticMixin:
@@ -27,7 +81,7 @@ class LogSigmoidCriticMixin:
 
 def squash_q_networks(critic: nn.Module) -> None:
     """
-    Append a ``LogSigmoid`` to each Q-network of an SB3 critic, in place.
+    Append a :class:`LogSigmoidSquash` to each Q-network of an SB3 critic, in place.
 
     :param critic: an SB3 continuous critic with a ``q_networks`` list of ``nn.Sequential``
     """
@@ -38,7 +92,7 @@ def squash_q_networks(critic: nn.Module) -> None:
         if not isinstance(q_network, nn.Sequential):
             raise TypeError(f"Expected nn.Sequential Q-networks, got {type(q_network).__name__}.")
         if not isinstance(q_network[-1], nn.LogSigmoid):
-            q_network.append(nn.LogSigmoid())
+            q_network.append(LogSigmoidSquash())
 
 
 _NEGATIVE_CRITIC_CLASSES: dict[type[BasePolicy], type[BasePolicy]] = {}

@@ -9,15 +9,17 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.torch_layers import CombinedExtractor
+from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPolicy
 
 import sb3_hits_envs  # noqa: F401
 from sb3_hits import HiTS
 from sb3_hits.fast_sac import ConcatExtractor, FastSAC
+from sb3_hits.policies import LogSigmoidSquash, matching_squash_gradient, negative_critic_policy
 
 
 def _trained(algorithm_class: type[SAC], **kwargs: object) -> SAC:
     model = algorithm_class(
-        "MultiInputPolicy",
+        kwargs.pop("policy", "MultiInputPolicy"),  # type: ignore[arg-type]
         gym.make("MomentumGate-v1"),
         learning_starts=200,
         batch_size=64,
@@ -113,3 +115,61 @@ def test_hits_levels_are_fast_sac_and_reload(tmp_path) -> None:
     assert all(type(level) is FastSAC for level in loaded.levels)
     for expected, actual in zip(_parameters(model.levels[0]), _parameters(loaded.levels[0])):
         np.testing.assert_array_equal(actual, expected)
+
+
+def test_squash_gradient_hand_values() -> None:
+    # x = 0: Q = -ln 2, Q - y = 1 - ln 2 = 0.306853; x = 10: Q = -softplus(-10) = -4.53989e-5.
+    # Loss 0.5 · mean((Q - y)²) over 2 inputs: dL/dx = (Q - y) / 2 · (sigmoid(-x) for "mse", 1 for "matching").
+    squash = th.nn.Sequential(LogSigmoidSquash())
+    expected = {False: [0.306853 * 0.5 / 2, 0.9999546 * 4.539787e-5 / 2], True: [0.306853 / 2, 0.9999546 / 2]}
+    for matching, gradient in expected.items():
+        pre_squash = th.tensor([0.0, 10.0], requires_grad=True)
+        with matching_squash_gradient(squash, enabled=matching):
+            q_values = squash(pre_squash)
+        np.testing.assert_allclose(q_values.detach().numpy(), [-0.6931472, -4.539890e-5], rtol=1e-5)
+        (0.5 * ((q_values + 1.0) ** 2).mean()).backward()
+        assert pre_squash.grad is not None
+        np.testing.assert_allclose(pre_squash.grad.numpy(), gradient, rtol=1e-5)
+    assert not squash[0].matching_gradient  # the block restores the plain gradient
+
+
+def _saturated_critic_bias_after_training(squashed_critic_loss: str) -> float:
+    """Train a squashed-critic FastSAC whose Q-heads start saturated (bias +30, Q = -1e-13); rewards are 0/-1."""
+    model = FastSAC(
+        negative_critic_policy(SACMultiInputPolicy),
+        gym.make("MomentumGate-v1"),
+        learning_starts=200,
+        batch_size=64,
+        learning_rate=1e-2,
+        policy_kwargs={"net_arch": [16, 16]},
+        squashed_critic_loss=squashed_critic_loss,
+        seed=0,
+    )
+    for critic in (model.critic, model.critic_target):
+        for q_network in critic.q_networks:
+            th.nn.init.constant_(q_network[-2].bias, 30.0)
+    model.learn(300)
+    return float(model.critic.q_networks[0][-2].bias.detach())
+
+
+def test_matching_gradient_pulls_a_saturated_critic_back() -> None:
+    # 100 Adam steps of lr 1e-2: the matching gradient (≈ Q - y, far from 0) moves the bias by ≈ 0.5; through the
+    # plain squash the gradient is ≈ e^-30 · (Q - y), below Adam's eps, and the bias barely moves.
+    assert _saturated_critic_bias_after_training("matching") < 29.8
+    assert _saturated_critic_bias_after_training("mse") > 29.999
+
+
+def test_squashed_critic_loss_is_checked() -> None:
+    with pytest.raises(ValueError, match="squashed_critic_loss='huber'.*'matching'"):
+        FastSAC("MultiInputPolicy", gym.make("MomentumGate-v1"), squashed_critic_loss="huber")
+
+
+def test_mse_squashed_critic_loss_matches_sb3_sac() -> None:
+    policy = negative_critic_policy(SACMultiInputPolicy)
+    reference = _trained(SAC, policy=policy)
+    unfused = {"optimizer_kwargs": {"fused": False}}
+    plain = _trained(FastSAC, policy=policy, squashed_critic_loss="mse", policy_kwargs=unfused)
+    for expected, actual in zip(_parameters(reference), _parameters(plain)):
+        np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-5)
+    matching = _trained(FastSAC, policy=policy, policy_kwargs=unfused)
+    assert not all(np.allclose(a, b, atol=1e-5) for a, b in zip(_parameters(reference), _parameters(matching)))
