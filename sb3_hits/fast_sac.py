@@ -18,6 +18,8 @@ from sb3_hits.policies import matching_squash_gradient
 # Batches drawn per buffer call when the buffer offers `sample_batches` (bounds the memory of one draw).
 SAMPLE_CHUNK = 64
 SQUASHED_CRITIC_LOSSES = ("matching", "mse")
+# Q above this through a log-sigmoid squash: the plain gradient keeps under 1% of the error's (x > 4.6).
+SATURATED_Q = -0.01
 
 
 class ConcatExtractor(BaseFeaturesExtractor):
@@ -69,7 +71,9 @@ class FastSAC(SAC):
     - the critics' parameters are frozen while the actor loss backpropagates (SB3 computes their gradients there
       and discards them);
     - argument validation of ``torch.distributions`` is off inside the update loop;
-    - losses are logged from one stacked tensor per call instead of one ``.item()`` per step.
+    - losses are logged from one stacked tensor per call instead of one ``.item()`` per step; squashed critics
+      also log ``train/critic_saturated_fraction``, the share of Q-values above -0.01, where the plain gradient
+      through the squash is below 1% of the error's.
 
     One change concerns critics squashed with :class:`~sb3_hits.policies.LogSigmoidSquash` only (levels whose
     rewards are ≤ 0): by default their loss backpropagates the matching gradient of the squash, so that a
@@ -126,7 +130,13 @@ class FastSAC(SAC):
             if parameter.requires_grad
         ]
         target_parameters: list[th.Tensor] = list(self.critic_target.parameters())
-        losses: dict[str, list[th.Tensor]] = {"ent_coef": [], "actor_loss": [], "critic_loss": [], "ent_coef_loss": []}
+        losses: dict[str, list[th.Tensor]] = {
+            "ent_coef": [],
+            "actor_loss": [],
+            "critic_loss": [],
+            "ent_coef_loss": [],
+            "critic_saturated_fraction": [],
+        }
         validate_args = th.distributions.Distribution._validate_args
         th.distributions.Distribution.set_default_validate_args(False)
         try:
@@ -193,8 +203,11 @@ class FastSAC(SAC):
             next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
             target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
 
-        with matching_squash_gradient(self.critic, enabled=self.squashed_critic_loss == "matching"):
+        with matching_squash_gradient(self.critic, enabled=self.squashed_critic_loss == "matching") as squashed:
             current_q_values = self.critic(replay_data.observations, replay_data.actions)
+        if squashed:
+            saturated = th.cat(current_q_values, dim=1).detach() > SATURATED_Q
+            losses["critic_saturated_fraction"].append(saturated.float().mean())
         critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
         assert isinstance(critic_loss, th.Tensor)
         losses["critic_loss"].append(critic_loss.detach())

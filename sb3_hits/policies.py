@@ -45,19 +45,20 @@ class LogSigmoidSquash(nn.LogSigmoid):
 
 
 @contextmanager
-def matching_squash_gradient(critic: nn.Module, enabled: bool = True) -> Iterator[None]:
+def matching_squash_gradient(critic: nn.Module, enabled: bool = True) -> Iterator[bool]:
     """
     Within the block, the critic's log-sigmoid squashes record the matching gradient (see
     :class:`LogSigmoidSquash`); graphs built inside keep it when backpropagated later.
 
     :param critic: a critic, squashed or not (then the block changes nothing)
     :param enabled: ``False`` leaves the plain gradient
+    :return: (as the block's value) whether the critic has log-sigmoid squashes
     """
-    squashes = [module for module in critic.modules() if isinstance(module, LogSigmoidSquash)] if enabled else []
+    squashes = [module for module in critic.modules() if isinstance(module, LogSigmoidSquash)]
     for squash in squashes:
-        squash.matching_gradient = True
+        squash.matching_gradient = enabled
     try:
-        yield
+        yield bool(squashes)
     finally:
         for squash in squashes:
             squash.matching_gradient = False

@@ -133,7 +133,7 @@ def test_squash_gradient_hand_values() -> None:
     assert not squash[0].matching_gradient  # the block restores the plain gradient
 
 
-def _saturated_critic_bias_after_training(squashed_critic_loss: str) -> float:
+def _trained_from_saturated_critic(squashed_critic_loss: str) -> FastSAC:
     """Train a squashed-critic FastSAC whose Q-heads start saturated (bias +30, Q = -1e-13); rewards are 0/-1."""
     model = FastSAC(
         negative_critic_policy(SACMultiInputPolicy),
@@ -148,19 +148,32 @@ def _saturated_critic_bias_after_training(squashed_critic_loss: str) -> float:
     for critic in (model.critic, model.critic_target):
         for q_network in critic.q_networks:
             th.nn.init.constant_(q_network[-2].bias, 30.0)
-    model.learn(300)
+    return model.learn(300)
+
+
+def _q_bias(model: FastSAC) -> float:
     return float(model.critic.q_networks[0][-2].bias.detach())
 
 
 def test_matching_gradient_pulls_a_saturated_critic_back() -> None:
     # 100 Adam steps of lr 1e-2: the matching gradient (≈ Q - y, far from 0) moves the bias by ≈ 0.5; through the
-    # plain squash the gradient is ≈ e^-30 · (Q - y), below Adam's eps, and the bias barely moves.
-    assert _saturated_critic_bias_after_training("matching") < 29.8
-    assert _saturated_critic_bias_after_training("mse") > 29.999
+    # plain squash the gradient is ≈ e^-30 · (Q - y), below Adam's eps, and the bias does not move.
+    assert _q_bias(_trained_from_saturated_critic("matching")) < 29.8
+    stuck = _trained_from_saturated_critic("mse")
+    assert _q_bias(stuck) > 29.999
+    stuck.train(gradient_steps=2, batch_size=64)
+    assert stuck.logger.name_to_value["train/critic_saturated_fraction"] == 1.0
+
+
+def test_unsquashed_critics_log_no_saturation() -> None:
+    model = _trained(FastSAC)
+    model.train(gradient_steps=2, batch_size=64)
+    assert "train/critic_loss" in model.logger.name_to_value
+    assert "train/critic_saturated_fraction" not in model.logger.name_to_value
 
 
 def test_squashed_critic_loss_is_checked() -> None:
-    with pytest.raises(ValueError, match="squashed_critic_loss='huber'.*'matching'"):
+    with pytest.raises(ValueError, match=r"squashed_critic_loss='huber'.*'matching'"):
         FastSAC("MultiInputPolicy", gym.make("MomentumGate-v1"), squashed_critic_loss="huber")
 
 
