@@ -77,8 +77,9 @@ class FastSAC(SAC):
 
     One change concerns critics squashed with :class:`~sb3_hits.policies.LogSigmoidSquash` only (levels whose
     rewards are ≤ 0): by default their loss backpropagates the matching gradient of the squash, so that a
-    critic whose outputs saturate at 0 is still pulled back to its targets (``squashed_critic_loss="mse"`` keeps
-    the plain gradient). Unsquashed critics are unaffected.
+    critic whose outputs saturate at 0 is still pulled back to its targets, and soft targets above 0 are aimed
+    at 0 (``squashed_critic_loss="mse"`` keeps the plain gradient and targets). Unsquashed critics are
+    unaffected.
 
     The losses and their order are SB3's; on SB3's buffers so are the random draws, and with ``fused=False`` a
     seeded update matches SB3's SAC up to float rounding of the target update (tested). Batches drawn 64 at a
@@ -87,8 +88,9 @@ class FastSAC(SAC):
 
     :param args: SB3 SAC's positional arguments (``policy``, ``env``, ...)
     :param squashed_critic_loss: ``"matching"`` (default): for a log-sigmoid squashed critic, the gradient of
-        its squared error with respect to the pre-squash output is ``Q - y``; ``"mse"``: the plain gradient
-        ``(Q - y) · sigmoid(-x)``, which vanishes where the critic saturates
+        its squared error with respect to the pre-squash output is ``Q - min(y, 0)`` (targets the squash cannot
+        reach are aimed at 0); ``"mse"``: the plain gradient ``(Q - y) · sigmoid(-x)``, which vanishes where the
+        critic saturates
     :param kwargs: SB3 SAC's keyword arguments
     """
 
@@ -203,8 +205,13 @@ class FastSAC(SAC):
             next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
             target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
 
-        with matching_squash_gradient(self.critic, enabled=self.squashed_critic_loss == "matching") as squashed:
+        matching = self.squashed_critic_loss == "matching"
+        with matching_squash_gradient(self.critic, enabled=matching) as squashed:
             current_q_values = self.critic(replay_data.observations, replay_data.actions)
+        if squashed and matching:
+            # A soft target above 0 (an entropy bonus larger than the cost) is out of the squash's range: aim at 0,
+            # where the pull fades as Q nears it, instead of a constant pull that would drag the shared weights.
+            target_q_values = target_q_values.clamp(max=0.0)
         if squashed:
             saturated = th.cat(current_q_values, dim=1).detach() > SATURATED_Q
             losses["critic_saturated_fraction"].append(saturated.float().mean())

@@ -9,6 +9,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.torch_layers import CombinedExtractor
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPolicy
 
 import sb3_hits_envs  # noqa: F401
@@ -170,6 +171,44 @@ def test_unsquashed_critics_log_no_saturation() -> None:
     model.train(gradient_steps=2, batch_size=64)
     assert "train/critic_loss" in model.logger.name_to_value
     assert "train/critic_saturated_fraction" not in model.logger.name_to_value
+
+
+def _critic_bias_gradient(squashed_critic_loss: str, rewards: list[float]) -> float:
+    """Gradient on one Q-head's output bias after one update on terminal transitions with these rewards."""
+    env = gym.make("MomentumGate-v1")
+    model = FastSAC(
+        negative_critic_policy(SACMultiInputPolicy),
+        env,
+        policy_kwargs={"net_arch": [16, 16]},
+        squashed_critic_loss=squashed_critic_loss,
+        seed=0,
+    )
+    bias = model.critic.q_networks[0][-2].bias
+    th.nn.init.constant_(bias, 30.0)  # Q = log σ(30 + w·h) ≈ -1e-13 for these inputs
+    observation, _ = env.reset(seed=0)
+    batch = {key: th.as_tensor(np.stack([value] * len(rewards))) for key, value in observation.items()}
+    replay_data = DictReplayBufferSamples(
+        observations=batch,
+        actions=th.zeros(len(rewards), 1),
+        next_observations=batch,
+        dones=th.ones(len(rewards), 1),
+        rewards=th.tensor(rewards).reshape(-1, 1),
+    )
+    losses: dict[str, list[th.Tensor]] = {
+        key: [] for key in ("ent_coef", "actor_loss", "critic_loss", "ent_coef_loss", "critic_saturated_fraction")
+    }
+    model._gradient_step(replay_data, losses, [p for p in model.critic.parameters() if p.requires_grad])
+    assert bias.grad is not None
+    return float(bias.grad)
+
+
+def test_matching_gradient_aims_targets_above_zero_at_zero() -> None:
+    # Terminal targets y = (+1, -1), Q ≈ 0 for both. Loss 0.5 · mean((Q - y)²): matching gradient on the bias is
+    # mean(Q - min(y, 0)) = (0 + 1) / 2 = 0.5 (unclipped it would be (-1 + 1) / 2 = 0); the plain gradient carries
+    # sigmoid(-30) ≈ 1e-13 and is 0 at float precision.
+    np.testing.assert_allclose(_critic_bias_gradient("matching", [1.0, -1.0]), 0.5, atol=1e-6)
+    np.testing.assert_allclose(_critic_bias_gradient("matching", [-0.5, -1.0]), 0.75, atol=1e-6)
+    assert abs(_critic_bias_gradient("mse", [1.0, -1.0])) < 1e-9
 
 
 def test_squashed_critic_loss_is_checked() -> None:
