@@ -14,6 +14,7 @@ import pytest
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchmarks"))
 
 import budget_sweep
+import platforms_oracle
 import reproduce
 import tennis_timing
 
@@ -200,3 +201,21 @@ def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_st
     assert "| 0.500 ± 0.000 at 2,000 | 0.250, 0.500 | 0.375 ± 0.125 |" in table
     assert "| 0.000 ± 0.000 at 2,000 | 0.000 | 0.000 ± 0.000 |" in table
     assert (folder / "learners.png").exists()
+
+
+def test_oracle_waypoints_end_each_stage_and_split_long_ones() -> None:
+    # Stage "a" covers steps 0-4 and "b" steps 5-7. With gaps of at most 2: "a" (5 steps from -1) in 3 pieces at
+    # -1 + round(5k/3) = 1, 2, 4; "b" (3 steps from 4) in 2 pieces at 4 + round(1.5) = 6 and 7.
+    stages = ["a"] * 5 + ["b"] * 3
+    assert platforms_oracle.waypoint_steps(stages, max_gap=2) == [1, 2, 4, 6, 7]
+    assert platforms_oracle.waypoint_steps(stages, max_gap=40) == [4, 7]
+    with pytest.raises(ValueError, match="max_gap must be at least 1"):
+        platforms_oracle.waypoint_steps(stages, max_gap=0)
+
+
+def test_oracle_reference_is_the_scripted_solution() -> None:
+    reference = platforms_oracle.scripted_reference(seed=0)
+    assert reference.stages[0] == "approach" and reference.stages[-1] == "ledge"
+    assert reference.states.shape == (len(reference.stages), 4)
+    # The last state is at the goal: x = -0.5 ± 0.1, on the ledge (y = 0.45), within 0.05 of the goal.
+    assert abs(reference.states[-1][1] - 0.45) < 0.01 and -0.65 < reference.states[-1][0] < -0.35
