@@ -13,7 +13,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from torch.nn import functional as F
 
-from sb3_hits.policies import matching_squash_gradient
+from sb3_hits.policies import LogSigmoidSquash, critic_squashes, matching_squash_gradient
 
 # Batches drawn per buffer call when the buffer offers `sample_batches` (bounds the memory of one draw).
 SAMPLE_CHUNK = 64
@@ -103,6 +103,9 @@ class FastSAC(SAC):
         self.squashed_critic_loss = squashed_critic_loss
         super().__init__(*args, **kwargs)
 
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_critic_squashes"]  # modules of the critic, rebuilt on load
+
     def _setup_model(self) -> None:
         self.policy_kwargs = dict(self.policy_kwargs)
         optimizer_class = self.policy_kwargs.get("optimizer_class", th.optim.Adam)
@@ -123,6 +126,7 @@ class FastSAC(SAC):
             optimizers += [self.ent_coef_optimizer]
         self._update_learning_rate(optimizers)
 
+        self._critic_squashes: list[LogSigmoidSquash] = critic_squashes(self.critic)
         critic_parameters: list[th.Tensor] = list(self.critic.parameters())
         # What the critic optimizer steps (not a features extractor shared with the actor, not frozen layers).
         critic_trained = [
@@ -205,14 +209,15 @@ class FastSAC(SAC):
             next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
             target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
 
+        squashes = self._critic_squashes
         matching = self.squashed_critic_loss == "matching"
-        with matching_squash_gradient(self.critic, enabled=matching) as squashed:
+        with matching_squash_gradient(squashes, enabled=matching):
             current_q_values = self.critic(replay_data.observations, replay_data.actions)
-        if squashed and matching:
+        if squashes and matching:
             # A soft target above 0 (an entropy bonus larger than the cost) is out of the squash's range: aim at 0,
             # where the pull fades as Q nears it, instead of a constant pull that would drag the shared weights.
             target_q_values = target_q_values.clamp(max=0.0)
-        if squashed:
+        if squashes:
             saturated = th.cat(current_q_values, dim=1).detach() > SATURATED_Q
             losses["critic_saturated_fraction"].append(saturated.float().mean())
         critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)

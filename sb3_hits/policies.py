@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -44,21 +44,24 @@ class LogSigmoidSquash(nn.LogSigmoid):
         return F.logsigmoid(input)
 
 
-@contextmanager
-def matching_squash_gradient(critic: nn.Module, enabled: bool = True) -> Iterator[bool]:
-    """
-    Within the block, the critic's log-sigmoid squashes record the matching gradient (see
-    :class:`LogSigmoidSquash`); graphs built inside keep it when backpropagated later.
+def critic_squashes(critic: nn.Module) -> list[LogSigmoidSquash]:
+    """The log-sigmoid squashes of a critic (empty for an unsquashed one)."""
+    return [module for module in critic.modules() if isinstance(module, LogSigmoidSquash)]
 
-    :param critic: a critic, squashed or not (then the block changes nothing)
-    :param enabled: ``False`` leaves the plain gradient
-    :return: (as the block's value) whether the critic has log-sigmoid squashes
+
+@contextmanager
+def matching_squash_gradient(squashes: Sequence[LogSigmoidSquash], enabled: bool = True) -> Iterator[None]:
     """
-    squashes = [module for module in critic.modules() if isinstance(module, LogSigmoidSquash)]
+    Within the block, these log-sigmoid squashes record the matching gradient (see :class:`LogSigmoidSquash`);
+    graphs built inside keep it when backpropagated later.
+
+    :param squashes: e.g. :func:`critic_squashes` of a critic
+    :param enabled: ``False`` leaves the plain gradient
+    """
     for squash in squashes:
         squash.matching_gradient = enabled
     try:
-        yield bool(squashes)
+        yield
     finally:
         for squash in squashes:
             squash.matching_gradient = False

@@ -15,7 +15,7 @@ from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPoli
 import sb3_hits_envs  # noqa: F401
 from sb3_hits import HiTS
 from sb3_hits.fast_sac import ConcatExtractor, FastSAC
-from sb3_hits.policies import LogSigmoidSquash, matching_squash_gradient, negative_critic_policy
+from sb3_hits.policies import LogSigmoidSquash, critic_squashes, matching_squash_gradient, negative_critic_policy
 
 
 def _trained(algorithm_class: type[SAC], **kwargs: object) -> SAC:
@@ -125,7 +125,7 @@ def test_squash_gradient_hand_values() -> None:
     expected = {False: [0.306853 * 0.5 / 2, 0.9999546 * 4.539787e-5 / 2], True: [0.306853 / 2, 0.9999546 / 2]}
     for matching, gradient in expected.items():
         pre_squash = th.tensor([0.0, 10.0], requires_grad=True)
-        with matching_squash_gradient(squash, enabled=matching):
+        with matching_squash_gradient(critic_squashes(squash), enabled=matching):
             q_values = squash(pre_squash)
         np.testing.assert_allclose(q_values.detach().numpy(), [-0.6931472, -4.539890e-5], rtol=1e-5)
         (0.5 * ((q_values + 1.0) ** 2).mean()).backward()
@@ -197,6 +197,7 @@ def _critic_bias_gradient(squashed_critic_loss: str, rewards: list[float]) -> fl
     losses: dict[str, list[th.Tensor]] = {
         key: [] for key in ("ent_coef", "actor_loss", "critic_loss", "ent_coef_loss", "critic_saturated_fraction")
     }
+    model._critic_squashes = critic_squashes(model.critic)
     model._gradient_step(replay_data, losses, [p for p in model.critic.parameters() if p.requires_grad])
     assert bias.grad is not None
     return float(bias.grad)
