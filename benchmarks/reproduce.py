@@ -301,6 +301,8 @@ def run_seed(job: dict[str, Any]) -> str:
         record_target(record, job["steps"], csv_path.with_suffix(".json"))
         # Runs recorded before FastSAC existed ran on SB3's SAC.
         model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"))
+        # A model keeps its levels' squashed-critic loss only through its constructor's arguments: restore it.
+        set_critic_losses(model, record.get("squashed_critic_loss"))
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
         settings = apply_overrides(load_settings(algo, env_id, job.get("hyperparams")), job.get("overrides", []))
@@ -308,7 +310,7 @@ def run_seed(job: dict[str, Any]) -> str:
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
             csv.writer(handle).writerow(CSV_FIELDS)
-        record = {**job, "command": command_of(job), "settings": settings}
+        record = {**job, "command": command_of(job), "settings": settings, "squashed_critic_loss": critic_losses(model)}
         csv_path.with_suffix(".json").write_text(json.dumps(record, default=str) + "\n")
     while model.num_timesteps < job["steps"]:
         chunk = min(job["eval_every"], job["steps"] - model.num_timesteps)
@@ -325,6 +327,30 @@ def run_seed(job: dict[str, Any]) -> str:
             flush=True,
         )
     return f"{algo} seed {seed} done at {model.num_timesteps} steps"
+
+
+def learners_of(model: Any) -> list[Any]:
+    """The SB3 learners of a model: a hierarchy's levels (lowest first), or the model itself."""
+    return list(getattr(model, "levels", [model]))
+
+
+def critic_losses(model: Any) -> list[str | None]:
+    """Per learner, FastSAC's ``squashed_critic_loss`` (``None`` for other classes)."""
+    return [getattr(learner, "squashed_critic_loss", None) for learner in learners_of(model)]
+
+
+def set_critic_losses(model: Any, losses: list[str | None] | None) -> None:
+    """
+    Give a resumed model's FastSAC learners the squashed-critic loss their run started with.
+
+    :param model: the loaded model
+    :param losses: from the run's record; ``None`` for runs recorded before the option existed, which trained
+        with the plain gradient (``"mse"``)
+    """
+    learners = learners_of(model)
+    for learner, loss in zip(learners, losses if losses is not None else ["mse"] * len(learners)):
+        if loss is not None and hasattr(learner, "squashed_critic_loss"):
+            learner.squashed_critic_loss = loss
 
 
 def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None:

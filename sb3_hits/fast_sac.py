@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, Literal
 
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples, GymEnv, ReplayBufferSamples, Schedule
+from stable_baselines3.sac.policies import SACPolicy
 from torch.nn import functional as F
 
 from sb3_hits.policies import LogSigmoidSquash, critic_squashes, matching_squash_gradient
@@ -86,22 +89,82 @@ class FastSAC(SAC):
     time follow the same distribution with different draws. Every SB3 SAC argument is
     accepted; saved models load with either class.
 
-    :param args: SB3 SAC's positional arguments (``policy``, ``env``, ...)
+    The parameters are SB3 SAC's (see :class:`~stable_baselines3.SAC`), and:
+
     :param squashed_critic_loss: ``"matching"`` (default): for a log-sigmoid squashed critic, the gradient of
         its squared error with respect to the pre-squash output is ``Q - min(y, 0)`` (targets the squash cannot
         reach are aimed at 0); ``"mse"``: the plain gradient ``(Q - y) · sigmoid(-x)``, which vanishes where the
         critic saturates
-    :param kwargs: SB3 SAC's keyword arguments
     """
 
-    def __init__(self, *args: Any, squashed_critic_loss: str = "matching", **kwargs: Any) -> None:
+    def __init__(
+        self,
+        policy: str | type[SACPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        ent_coef: str | float = "auto",
+        target_update_interval: int = 1,
+        target_entropy: str | float = "auto",
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        use_sde_at_warmup: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        squashed_critic_loss: Literal["matching", "mse"] = "matching",
+        _init_setup_model: bool = True,
+    ) -> None:
         if squashed_critic_loss not in SQUASHED_CRITIC_LOSSES:
             raise ValueError(
                 f"squashed_critic_loss={squashed_critic_loss!r} is not one of {SQUASHED_CRITIC_LOSSES}: use "
                 "'matching' (gradient Q - y through the critic's squash) or 'mse' (the plain gradient)."
             )
         self.squashed_critic_loss = squashed_critic_loss
-        super().__init__(*args, **kwargs)
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            ent_coef=ent_coef,
+            target_update_interval=target_update_interval,
+            target_entropy=target_entropy,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            use_sde_at_warmup=use_sde_at_warmup,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+        )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_critic_squashes"]  # modules of the critic, rebuilt on load

@@ -219,3 +219,21 @@ def test_oracle_reference_is_the_scripted_solution() -> None:
     assert reference.states.shape == (len(reference.stages), 4)
     # The last state is at the goal: x = -0.5 ± 0.1, on the ledge (y = 0.45), within 0.05 of the goal.
     assert abs(reference.states[-1][1] - 0.45) < 0.01 and -0.65 < reference.states[-1][0] < -0.35
+
+
+def test_resumed_runs_keep_the_squashed_critic_loss_they_started_with() -> None:
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+
+    from sb3_hits import HiTS
+
+    hits = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50)
+    assert reproduce.critic_losses(hits) == ["matching", "matching"]
+    reproduce.set_critic_losses(hits, ["matching", "mse"])
+    assert reproduce.critic_losses(hits) == ["matching", "mse"]
+    # Records from before the option: those runs trained with the plain gradient.
+    reproduce.set_critic_losses(hits, None)
+    assert reproduce.critic_losses(hits) == ["mse", "mse"]
+    sac = SAC("MultiInputPolicy", gym.make("MomentumGate-v1"))
+    reproduce.set_critic_losses(sac, None)
+    assert reproduce.critic_losses(sac) == [None]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ from stable_baselines3.common.type_aliases import DictReplayBufferSamples
 from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPolicy
 
 import sb3_hits_envs  # noqa: F401
-from sb3_hits import HiTS
+from sb3_hits import HAC, HiTS
 from sb3_hits.fast_sac import ConcatExtractor, FastSAC
 from sb3_hits.policies import LogSigmoidSquash, critic_squashes, matching_squash_gradient, negative_critic_policy
 
@@ -107,6 +109,15 @@ def test_defaults_leave_user_choices_alone() -> None:
     assert model.actor.optimizer.defaults["fused"] is False
 
 
+def test_hierarchy_defaults_reach_fast_sac_levels() -> None:
+    # The hierarchies pass defaults only to arguments the level's constructor names: FastSAC must name SAC's.
+    hits = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50)
+    assert (hits.low.gamma, hits.high.gamma) == (0.99, 0.97)
+    assert hits.high.policy_kwargs["net_arch"] == [64, 64] and hits.high.learning_rate == 3e-4
+    hac = HAC("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=10)
+    assert [level.gamma for level in hac.levels] == [0.98, 0.98]
+
+
 def test_hits_levels_are_fast_sac_and_reload(tmp_path) -> None:
     model = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50, seed=0)
     assert all(type(level) is FastSAC for level in model.levels)
@@ -173,8 +184,10 @@ def test_unsquashed_critics_log_no_saturation() -> None:
     assert "train/critic_saturated_fraction" not in model.logger.name_to_value
 
 
-def _critic_bias_gradient(squashed_critic_loss: str, rewards: list[float]) -> float:
-    """Gradient on one Q-head's output bias after one update on terminal transitions with these rewards."""
+def _model_and_terminal_batch(
+    squashed_critic_loss: str, rewards: list[float]
+) -> tuple[FastSAC, DictReplayBufferSamples]:
+    """A squashed-critic FastSAC with a Q-head saturated (bias +30) and one batch of terminal transitions."""
     env = gym.make("MomentumGate-v1")
     model = FastSAC(
         negative_critic_policy(SACMultiInputPolicy),
@@ -183,8 +196,7 @@ def _critic_bias_gradient(squashed_critic_loss: str, rewards: list[float]) -> fl
         squashed_critic_loss=squashed_critic_loss,
         seed=0,
     )
-    bias = model.critic.q_networks[0][-2].bias
-    th.nn.init.constant_(bias, 30.0)  # Q = log σ(30 + w·h) ≈ -1e-13 for these inputs
+    th.nn.init.constant_(model.critic.q_networks[0][-2].bias, 30.0)  # Q = log σ(30 + w·h) ≈ -1e-13 here
     observation, _ = env.reset(seed=0)
     batch = {key: th.as_tensor(np.stack([value] * len(rewards))) for key, value in observation.items()}
     replay_data = DictReplayBufferSamples(
@@ -194,13 +206,42 @@ def _critic_bias_gradient(squashed_critic_loss: str, rewards: list[float]) -> fl
         dones=th.ones(len(rewards), 1),
         rewards=th.tensor(rewards).reshape(-1, 1),
     )
-    losses: dict[str, list[th.Tensor]] = {
-        key: [] for key in ("ent_coef", "actor_loss", "critic_loss", "ent_coef_loss", "critic_saturated_fraction")
-    }
+    return model, replay_data
+
+
+def _one_gradient_step(model: FastSAC, replay_data: DictReplayBufferSamples) -> None:
+    losses: dict[str, list[th.Tensor]] = defaultdict(list)
     model._critic_squashes = critic_squashes(model.critic)
     model._gradient_step(replay_data, losses, [p for p in model.critic.parameters() if p.requires_grad])
+
+
+def _critic_bias_gradient(squashed_critic_loss: str, rewards: list[float]) -> float:
+    """Gradient on the saturated Q-head's output bias after one update on terminal transitions with these rewards."""
+    model, replay_data = _model_and_terminal_batch(squashed_critic_loss, rewards)
+    _one_gradient_step(model, replay_data)
+    bias = model.critic.q_networks[0][-2].bias
     assert bias.grad is not None
     return float(bias.grad)
+
+
+def test_only_the_critic_loss_takes_the_matching_gradient(monkeypatch: pytest.MonkeyPatch) -> None:
+    modes: list[bool] = []
+    forward = LogSigmoidSquash.forward
+
+    def recording_forward(self: LogSigmoidSquash, input: th.Tensor) -> th.Tensor:
+        modes.append(self.matching_gradient)
+        return forward(self, input)
+
+    monkeypatch.setattr(LogSigmoidSquash, "forward", recording_forward)
+    model, replay_data = _model_and_terminal_batch("matching", [-1.0, -1.0])
+    _one_gradient_step(model, replay_data)
+    # Two Q-heads each: the target critic's forward (plain, no gradient), the critic loss's (matching), then the
+    # actor loss's (plain).
+    assert modes == [False, False, True, True, False, False]
+    squashes = critic_squashes(model.critic)
+    with pytest.raises(RuntimeError), matching_squash_gradient(squashes):
+        raise RuntimeError("inside the block")
+    assert not any(squash.matching_gradient for squash in squashes)
 
 
 def test_matching_gradient_aims_targets_above_zero_at_zero() -> None:

@@ -104,6 +104,10 @@ def test_level_keys_are_folded_into_the_levels() -> None:
     assert prepare_hyperparams("hits", {"high.policy_kwargs": "dict(net_arch=[8])"})["high_kwargs"] == {
         "policy_kwargs": {"net_arch": [8]}
     }
+    # The default learner's own arguments are level keys too.
+    assert prepare_hyperparams("hits", {"high.squashed_critic_loss": "mse"})["high_kwargs"] == {
+        "squashed_critic_loss": "mse"
+    }
 
 
 def test_learner_class_names_resolve(tmp_path: pathlib.Path) -> None:
@@ -125,7 +129,7 @@ def test_learner_class_names_resolve(tmp_path: pathlib.Path) -> None:
         ({"learnin_rate": 3}, "did you mean 'learning_rate'?"),
         (
             {"high_kwargs": {"taw": 0.1}},
-            "Unknown hyperparameter 'taw' for level high (SAC) of hits in test (did you mean 'tau'?)",
+            "Unknown hyperparameter 'taw' for level high (FastSAC) of hits in test (did you mean 'tau'?)",
         ),
         ({"mid.tau": 0.1}, "Unknown level 'mid' in 'mid.tau'"),
         ({"seed": 1}, "'seed' in test: it is set on the command line (--seed)."),

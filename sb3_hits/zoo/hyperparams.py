@@ -22,6 +22,7 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_hits.common import HIERARCHY_LEVEL_KEYS
+from sb3_hits.fast_sac import FastSAC
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 
@@ -155,8 +156,10 @@ def level_names(algo: str, n_levels: int) -> dict[str, int]:
 def level_classes_of(algo: str, hyperparams: dict[str, Any]) -> list[type]:
     """The learner class of each level (lowest first)."""
     if algo == "hits":
-        return [resolve_class(hyperparams.get("low_class") or SAC), resolve_class(hyperparams.get("high_class") or SAC)]
-    classes = hyperparams.get("level_classes") or [SAC] * n_levels_of(algo, hyperparams)
+        # The hierarchies' default learner.
+        low, high = hyperparams.get("low_class") or FastSAC, hyperparams.get("high_class") or FastSAC
+        return [resolve_class(low), resolve_class(high)]
+    classes = hyperparams.get("level_classes") or [FastSAC] * n_levels_of(algo, hyperparams)
     return [resolve_class(cls) for cls in classes]
 
 
