@@ -20,8 +20,12 @@ import argparse
 import pathlib
 import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sb3_hits import HiTS
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "Platforms-v1"
 
@@ -36,9 +40,12 @@ class Reference:
 
 @dataclass
 class OracleEpisode:
+    """How the lower level fared: solved or not, at which step, and how close it came to each subgoal."""
+
     success: bool
     steps: int
-    # Per subgoal: the step it was due, the stage of the script then, position and velocity errors when due.
+    # Per subgoal not solving the task: the step it ended (due, or the retry's end), the script's stage at its
+    # reference step, position and velocity errors then.
     subgoals: list[tuple[int, str, float, float]]
 
 
@@ -84,7 +91,24 @@ def waypoint_steps(stages: list[str], max_gap: int) -> list[int]:
     return steps
 
 
-def run_oracle(model: object, reference: Reference, seed: int, steps: list[int]) -> OracleEpisode:
+def check_waypoints(steps: list[int], reference_length: int, delta_t_max: float) -> None:
+    """
+    Waypoints must be steps of the reference, increasing, at most Δt_max apart.
+
+    :param steps: the waypoints (0-based steps of the reference)
+    :param reference_length: the reference episode's number of steps
+    :param delta_t_max: the hierarchy's Δt_max
+    """
+    if not steps or steps[0] < 0 or steps[-1] >= reference_length:
+        raise ValueError(f"Waypoints {steps} must be steps of the scripted episode, 0 to {reference_length - 1}.")
+    gaps = [later - earlier for earlier, later in zip([-1, *steps[:-1]], steps)]
+    if min(gaps) < 1:
+        raise ValueError(f"Waypoints {steps} must increase.")
+    if max(gaps) > delta_t_max:
+        raise ValueError(f"Waypoints {steps} ask for a Δt of {max(gaps)}, above the run's Δt_max of {delta_t_max:g}.")
+
+
+def run_oracle(model: HiTS, reference: Reference, seed: int, steps: list[int]) -> OracleEpisode:
     """
     Run the trained lower level on the reference's timed subgoals (deterministic).
 
@@ -98,26 +122,28 @@ def run_oracle(model: object, reference: Reference, seed: int, steps: list[int])
 
     env = gym.make("Platforms-v1")
     observation, _ = env.reset(seed=seed)
-    delta_t_max = float(model.delta_t_max)  # type: ignore[attr-defined]
-    steps = [min(step, len(reference.stages) - 1) for step in steps]
-    schedule = [(due, due - previous) for previous, due in zip([-1, *steps[:-1]], steps)]
-    schedule.append((steps[-1], delta_t_max))  # a second try at the last subgoal
-    step, subgoals = 0, []
-    for due, delta_t in schedule:
-        subgoal = reference.states[due][None].astype(np.float32)
+    assert model.delta_t_max is not None
+    delta_t_max = float(model.delta_t_max)
+    check_waypoints(steps, len(reference.stages), delta_t_max)
+    schedule = [
+        (reference_step, reference_step - previous) for previous, reference_step in zip([-1, *steps[:-1]], steps)
+    ]
+    schedule.append((steps[-1], round(delta_t_max)))  # a second try at the last subgoal
+    step, subgoals = 0, list[tuple[int, str, float, float]]()
+    for reference_step, delta_t in schedule:
+        subgoal = reference.states[reference_step][None].astype(np.float32)
         state = (subgoal, np.array([float(delta_t)]), np.array([1]))
-        for _ in range(int(delta_t)):
-            action, state = model.predict(observation, state, deterministic=True)  # type: ignore[attr-defined]
+        for _ in range(delta_t):
+            action, state = model.predict(observation, state, deterministic=True)
             observation, _, terminated, truncated, _ = env.step(action)
             step += 1
             if terminated:
                 return OracleEpisode(True, step, subgoals)
             if truncated:
                 return OracleEpisode(False, step, subgoals)
-        error = observation["observation"][:4] - reference.states[due]
-        subgoals.append(
-            (due + 1, reference.stages[due], float(np.linalg.norm(error[:2])), float(np.linalg.norm(error[2:])))
-        )
+        error = observation["observation"][:4] - reference.states[reference_step]
+        position_error, velocity_error = float(np.linalg.norm(error[:2])), float(np.linalg.norm(error[2:]))
+        subgoals.append((step, reference.stages[reference_step], position_error, velocity_error))
     return OracleEpisode(False, step, subgoals)
 
 
@@ -139,9 +165,9 @@ def report(run: str, command: str, episodes: dict[int, OracleEpisode], script_st
     first = next(iter(episodes))
     lines += [
         "",
-        f"Env seed {first}, each subgoal when due (the solving one is not listed):",
+        f"Env seed {first}, each subgoal when it ended (the last one is the retry; the solving one is not listed):",
         "",
-        "| due at step | script's stage | position error | velocity error |",
+        "| ended at step | script's stage | position error | velocity error |",
         "|---|---|---|---|",
     ]
     lines += [
@@ -160,8 +186,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--max-gap", type=int, default=40, help="longest Δt between subgoals (≤ Δt_max)")
     parser.add_argument(
         "--waypoints",
-        type=lambda text: [int(step) for step in text.split(",")],
-        help="steps of the script whose states are the subgoals, e.g. 38,78,118 (default: from --max-gap)",
+        type=lambda text: [step if step == "end" else int(step) for step in text.split(",")],
+        help="steps of the script whose states are the subgoals, e.g. 38,78,118,end ('end': the script's last "
+        "step in each env seed; default: from --max-gap)",
     )
     parser.add_argument("--name", default="", help="suffix of the written file: oracle_<run><name>.md")
     args = parser.parse_args(argv)
@@ -185,9 +212,14 @@ def main(argv: list[str] | None = None) -> None:
     for seed in args.seeds:
         reference = scripted_reference(seed)
         script_steps[seed] = len(reference.stages)
-        steps = args.waypoints or waypoint_steps(reference.stages, args.max_gap)
-        if any(later - earlier > model.delta_t_max for earlier, later in zip([-1, *steps[:-1]], steps)):
-            sys.exit(f"--waypoints {steps} ask for a Δt above the run's Δt_max of {model.delta_t_max:g} steps.")
+        last = len(reference.stages) - 1
+        steps = [
+            last if step == "end" else step for step in args.waypoints or waypoint_steps(reference.stages, args.max_gap)
+        ]
+        try:
+            check_waypoints(steps, len(reference.stages), model.delta_t_max)
+        except ValueError as error:
+            sys.exit(str(error))
         episodes[seed] = run_oracle(model, reference, seed, steps)
         episode = episodes[seed]
         print(

@@ -84,8 +84,9 @@ class FastSAC(SAC):
     at 0 (``squashed_critic_loss="mse"`` keeps the plain gradient and targets). Unsquashed critics are
     unaffected.
 
-    The losses and their order are SB3's; on SB3's buffers so are the random draws, and with ``fused=False`` a
-    seeded update matches SB3's SAC up to float rounding of the target update (tested). Batches drawn 64 at a
+    Otherwise the losses and their order are SB3's; on SB3's buffers so are the random draws, and with
+    ``fused=False`` a seeded update matches SB3's SAC up to float rounding of the target update (tested, also for
+    a squashed critic with ``squashed_critic_loss="mse"``). Batches drawn 64 at a
     time follow the same distribution with different draws. Every SB3 SAC argument is
     accepted; saved models load with either class.
 

@@ -237,3 +237,19 @@ def test_resumed_runs_keep_the_squashed_critic_loss_they_started_with() -> None:
     sac = SAC("MultiInputPolicy", gym.make("MomentumGate-v1"))
     reproduce.set_critic_losses(sac, None)
     assert reproduce.critic_losses(sac) == [None]
+
+
+@pytest.mark.parametrize(
+    ("steps", "message"),
+    [
+        ([], "must be steps"),
+        ([-1, 5], "must be steps"),
+        ([3, 10], "must be steps"),
+        ([2, 2], "must increase"),
+        ([2, 8], "Δt of 6, above the run's Δt_max of 5"),
+    ],
+)
+def test_oracle_waypoints_are_checked(steps: list[int], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        platforms_oracle.check_waypoints(steps, reference_length=10, delta_t_max=5.0)
+    platforms_oracle.check_waypoints([0, 4, 9], reference_length=10, delta_t_max=5.0)

@@ -1,0 +1,181 @@
+"""
+The higher level's squashed critic, Q = log σ(x): where its values sit and what its soft targets are made of.
+
+``inspect`` reads a run of ``reproduce.py`` (its checkpoint and replay buffers) and splits the higher level's SAC
+targets ``y = r + (1 - done) · γ · (min Q'(s', a') - α log π(a'|s'))`` into the reward, the bootstrapped value and
+the entropy part, on replay samples; it writes ``benchmarks/results/<env>/critic_<run>.md``:
+
+    python benchmarks/critic_saturation.py inspect --env Platforms-v1 --run hits_seed0
+
+``track`` trains a fresh HiTS run (the yml's settings, optionally overridden) and, every ``--chunk`` env steps,
+records the pre-squash outputs ``x`` of the higher level's first Q-head on 2,048 replay samples (median, extremes,
+share with x > 10, where the plain gradient through the squash is below 5e-5 of the error's) and the largest
+target; it writes ``benchmarks/results/<env>/critic_track_<name>.csv``:
+
+    python benchmarks/critic_saturation.py track --env Drawbridge-v1 --seed 0 --steps 42000 --name matching
+    python benchmarks/critic_saturation.py track --env Drawbridge-v1 --seed 0 --steps 42000 --name mse \\
+        --set learner_kwargs.squashed_critic_loss=mse
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import pathlib
+import sys
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+
+import reproduce
+
+TRACK_SAMPLES = 2048
+
+
+def pre_squash_outputs(critic: Any, observations: Any, actions: Any) -> Any:
+    """The first Q-head's output before its log-sigmoid, for a batch."""
+    import torch as th
+
+    features = critic.extract_features(observations, critic.features_extractor)
+    hidden = th.cat([features, actions], dim=1)
+    for layer in list(critic.q_networks[0])[:-1]:
+        hidden = layer(hidden)
+    return hidden.squeeze(1)
+
+
+def target_parts(learner: Any, samples: Any) -> dict[str, np.ndarray]:
+    """Per sample: Q(s, a), its pre-squash output, and the target's reward, bootstrap and entropy parts."""
+    import torch as th
+
+    with th.no_grad():
+        q_values = th.cat(learner.critic(samples.observations, samples.actions), dim=1).min(dim=1).values
+        pre_squash = pre_squash_outputs(learner.critic, samples.observations, samples.actions)
+        next_actions, next_log_prob = learner.actor.action_log_prob(samples.next_observations)
+        next_q = th.cat(learner.critic_target(samples.next_observations, next_actions), dim=1).min(dim=1).values
+        log_ent_coef = getattr(learner, "log_ent_coef", None)
+        alpha = float(log_ent_coef.exp()) if log_ent_coef is not None else float(learner.ent_coef_tensor)
+        not_done = 1.0 - samples.dones.squeeze(1)
+        discounts = samples.discounts.squeeze(1) if samples.discounts is not None else learner.gamma
+        _, log_std, _ = learner.actor.get_action_dist_params(samples.observations)
+        _, log_prob = learner.actor.action_log_prob(samples.observations)
+    return {
+        "Q(s, a)": q_values.numpy(),
+        "pre-squash x": pre_squash.numpy(),
+        "reward r": samples.rewards.squeeze(1).numpy(),
+        "bootstrap γ·min Q'": (not_done * discounts * next_q).numpy(),
+        "entropy part -γ·α·log π": (-not_done * discounts * alpha * next_log_prob.reshape(-1)).numpy(),
+        "log π(a|s)": log_prob.reshape(-1).numpy(),
+        "log-std per dimension": log_std.numpy(),
+        "alpha": np.array([alpha]),
+    }
+
+
+def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
+    """
+    Markdown of :func:`target_parts` for the higher level of a saved run.
+
+    :param env_id: the run's env
+    :param run: the run's name, e.g. ``hits_seed0``
+    :param n_samples: replay samples to split
+    :param folder: a subfolder of ``benchmarks/results/<env>`` holding the run (an archive), or ``""``
+    """
+    import torch as th
+
+    results = reproduce.RESULTS / env_id / folder
+    record = json.loads((results / f"{run}.json").read_text())
+    checkpoint = results / "checkpoints" / run
+    model = reproduce.load_checkpoint(record["algo"], env_id, checkpoint, record.get("learner", "SAC"))
+    learner = model.levels[-1]
+    # After the checkpoint's RNG states: SB3's buffers sample from NumPy's global generator.
+    th.manual_seed(0)
+    np.random.seed(0)  # noqa: NPY002
+    samples = learner.replay_buffer.sample(n_samples, env=None)
+    parts = target_parts(learner, samples)
+    targets = parts["reward r"] + parts["bootstrap γ·min Q'"] + parts["entropy part -γ·α·log π"]
+    lines = [
+        f"# {env_id} `{run}`: the higher level's critic at {model.num_timesteps:,} steps",
+        "",
+        f"{n_samples:,} replay samples; α = {parts['alpha'][0]:.4g}, γ = {learner.gamma}. Produced by "
+        f"`python benchmarks/critic_saturation.py inspect --env {env_id} --run {run}"
+        + (f" --folder {folder}`." if folder else "`."),
+        "",
+        "| quantity | 5% | median | 95% |",
+        "|---|---|---|---|",
+    ]
+    for name in ("Q(s, a)", "pre-squash x", "reward r", "bootstrap γ·min Q'", "entropy part -γ·α·log π", "log π(a|s)"):
+        low, median, high = np.percentile(parts[name], [5, 50, 95])
+        lines.append(f"| {name} | {low:.4g} | {median:.4g} | {high:.4g} |")
+    log_std = ", ".join(f"{value:.2f}" for value in parts["log-std per dimension"].mean(axis=0))
+    lines += [
+        "",
+        f"- targets above 0: {np.mean(targets > 0):.1%}; Q-values above -0.01: {np.mean(parts['Q(s, a)'] > -0.01):.1%}",
+        f"- the policy's mean log-std per action dimension: {log_std}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def track(env_id: str, seed: int, steps: int, chunk: int, overrides: list[str]) -> list[dict[str, float]]:
+    """Train a fresh HiTS run and record the higher level's pre-squash outputs every ``chunk`` steps."""
+    import torch as th
+
+    th.set_num_threads(1)
+    settings = reproduce.apply_overrides(reproduce.load_settings("hits", env_id), overrides)
+    model = reproduce.make_model("hits", env_id, seed, settings)
+    rows = []
+    while model.num_timesteps < steps:
+        model.learn(min(chunk, steps - model.num_timesteps), reset_num_timesteps=False)
+        buffer = model.high.replay_buffer
+        if buffer.size() == 0:
+            continue
+        parts = target_parts(model.high, buffer.sample(TRACK_SAMPLES, env=None))
+        pre_squash = parts["pre-squash x"]
+        targets = parts["reward r"] + parts["bootstrap γ·min Q'"] + parts["entropy part -γ·α·log π"]
+        row = {
+            "steps": model.num_timesteps,
+            "x_median": float(np.median(pre_squash)),
+            "x_min": float(pre_squash.min()),
+            "x_max": float(pre_squash.max()),
+            "x_above_10": float(np.mean(pre_squash > 10)),
+            "target_max": float(targets.max()),
+        }
+        rows.append(row)
+        print(", ".join(f"{key} {value:.4g}" for key, value in row.items()), flush=True)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    inspect_parser = commands.add_parser("inspect", help="split a saved run's higher-level targets")
+    inspect_parser.add_argument("--env", required=True)
+    inspect_parser.add_argument("--run", required=True, help="e.g. hits_seed0 or hits-autoalpha_seed0")
+    inspect_parser.add_argument("--samples", type=int, default=8192)
+    inspect_parser.add_argument("--folder", default="", help="an archive subfolder of benchmarks/results/<env>")
+    track_parser = commands.add_parser("track", help="train a fresh HiTS run and track its higher-level critic")
+    track_parser.add_argument("--env", required=True)
+    track_parser.add_argument("--seed", type=int, default=0)
+    track_parser.add_argument("--steps", type=int, required=True)
+    track_parser.add_argument("--chunk", type=int, default=2000, help="env steps between records")
+    track_parser.add_argument("--name", required=True, help="names the CSV: critic_track_<name>.csv")
+    track_parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args(argv)
+
+    results = reproduce.RESULTS / args.env
+    results.mkdir(parents=True, exist_ok=True)
+    if args.command == "inspect":
+        text = inspect_run(args.env, args.run, args.samples, args.folder)
+        print(text)
+        (results / args.folder / f"critic_{args.run}.md").write_text(text)
+        return
+    rows = track(args.env, args.seed, args.steps, args.chunk, args.overrides)
+    with (results / f"critic_track_{args.name}.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
