@@ -14,6 +14,7 @@ import pytest
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchmarks"))
 
 import budget_sweep
+import critic_saturation
 import platforms_oracle
 import reproduce
 import tennis_timing
@@ -225,6 +226,7 @@ def test_resumed_runs_keep_the_squashed_critic_loss_they_started_with() -> None:
     import gymnasium as gym
     from stable_baselines3 import SAC
 
+    import sb3_hits_envs  # noqa: F401
     from sb3_hits import HiTS
 
     hits = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50)
@@ -253,3 +255,27 @@ def test_oracle_waypoints_are_checked(steps: list[int], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         platforms_oracle.check_waypoints(steps, reference_length=10, delta_t_max=5.0)
     platforms_oracle.check_waypoints([0, 4, 9], reference_length=10, delta_t_max=5.0)
+
+
+def test_critic_inspection_splits_the_higher_levels_targets() -> None:
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    model = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50, seed=0)
+    model.learn(400)
+    samples = model.high.replay_buffer.sample(64, env=None)
+    parts = critic_saturation.target_parts(model.high, samples)
+    with th.no_grad():
+        head = model.high.critic.q_networks[0]
+        features = model.high.critic.extract_features(samples.observations, model.high.critic.features_extractor)
+        first_head_q = head(th.cat([features, samples.actions], dim=1)).squeeze(1).numpy()
+    # The recorded pre-squash output is what the head's log-sigmoid turns into its Q-value.
+    np.testing.assert_allclose(-np.logaddexp(0.0, -parts["pre-squash x"]), first_head_q, rtol=1e-5, atol=1e-6)
+    assert np.all(parts["Q(s, a)"] <= first_head_q + 1e-6)  # the minimum over both heads
+    np.testing.assert_array_equal(parts["reward r"], samples.rewards.squeeze(1).numpy())
+    # No entropy part and no bootstrap on terminal transitions.
+    done = samples.dones.squeeze(1).numpy() > 0
+    assert np.all(parts["entropy part -γ·α·log π"][done] == 0) and np.all(parts["bootstrap γ·min Q'"][done] == 0)
