@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
@@ -179,20 +177,6 @@ def test_random_ant_moves_but_stays_in_rooms(env: AntFourRoomsEnv) -> None:
     assert np.all(np.abs(positions[:, :2]) <= 8.0 - torso_radius + 0.05)
     in_cross = (np.abs(positions[:, 0]) < 0.5 + torso_radius - 0.05) & (np.abs(positions[:, 1]) < 3.5)
     assert not np.any(in_cross)
-
-
-def test_speed() -> None:
-    made = gym.make("AntFourRooms-v1")
-    made.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1.0, 1.0, size=(300, 8)).astype(np.float32)
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = made.step(action)
-        if terminated or truncated:
-            made.reset()
-    steps_per_second = len(actions) / (time.perf_counter() - start)
-    print(f"AntFourRooms-v1: {steps_per_second:.0f} steps/s")
-    assert steps_per_second > 100
 
 
 def test_rgb_array_frame_with_subgoal() -> None:

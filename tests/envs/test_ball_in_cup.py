@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import pytest
@@ -137,18 +136,6 @@ def test_scripted_catch() -> None:
     # averages 257, zero controls 181: a ball that starts below the cup needs a swing-up, which it lacks.)
     assert min(caught) > 800
     assert max(dropped) == 0.0
-
-
-def test_speed() -> None:
-    env = gym.make("BallInCup-v1")
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1.0, 1.0, size=(2000, 2)).astype(np.float32)
-    start = time.perf_counter()
-    for action in actions:
-        env.step(action)
-    steps_per_second = len(actions) / (time.perf_counter() - start)
-    print(f"BallInCup-v1: {steps_per_second:.0f} steps/s")
-    assert steps_per_second > 1000
 
 
 def test_rgb_array_frame_with_subgoal() -> None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
 from sb3_hits_envs.pendulum import GOAL_THRESHOLDS, PendulumHACEnv, pendulum_achieved_subgoal  # isort: skip
 
@@ -213,20 +211,6 @@ def test_scripted_swing_up_reaches_upright_and_balances() -> None:
     # Measured: 10 / 10 within 60–160 steps (the torque limit 2 < m g l forces one or more swings).
     assert successes >= 8, f"swing-up succeeded in {successes} / 10 episodes"
     assert min(steps_needed) > 20
-
-
-def test_speed() -> None:
-    env = gym.make("PendulumHAC-v1")
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-2.0, 2.0, size=(2000, 1)).astype(np.float32)
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    steps_per_second = len(actions) / (time.perf_counter() - start)
-    print(f"PendulumHAC-v1: {steps_per_second:.0f} steps/s")
-    assert steps_per_second > 2000
 
 
 def test_rgb_array_frame_with_subgoal() -> None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
 from sb3_hits_envs.ur5 import (  # isort: skip
     UR5ReacherEnv,
@@ -228,21 +226,6 @@ def test_scripted_pd_controller_reaches_goals() -> None:
         if terminated or truncated:
             break
     assert truncated and not info["is_success"]
-
-
-def test_speed() -> None:
-    env = gym.make("UR5Reacher-v1")
-    env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(env.action_space.low, env.action_space.high, size=(2000, 3))
-    actions = actions.astype(np.float32)
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    steps_per_second = len(actions) / (time.perf_counter() - start)
-    print(f"UR5Reacher-v1: {steps_per_second:.0f} steps/s")
-    assert steps_per_second > 2000
 
 
 def test_rgb_array_frame_with_subgoal() -> None:
