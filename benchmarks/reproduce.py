@@ -423,9 +423,11 @@ def _drop_rows_after(csv_path: pathlib.Path, steps: int) -> float:
 
 
 def read_runs(env_id: str) -> dict[str, dict[int, list[dict[str, float]]]]:
-    """All result CSVs of an env: ``{algo: {seed: rows}}``."""
+    """All result CSVs of an env, those with a run record: ``{algo: {seed: rows}}``."""
     runs: dict[str, dict[int, list[dict[str, float]]]] = {}
     for path in sorted((RESULTS / env_id).glob("*_seed*.csv")):
+        if not path.with_suffix(".json").exists():
+            continue  # not a run of this script (e.g. a critic_saturation.py track)
         algo, seed = path.stem.rsplit("_seed", 1)
         rows = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(path.open())]
         if rows:

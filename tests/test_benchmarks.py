@@ -187,6 +187,7 @@ def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_st
         (folder / f"{name}.csv").write_text("steps,success_rate,mean_return,wall_seconds\n" + rows)
         (folder / f"{name}.json").write_text(json.dumps({"learner": learner, "overrides": overrides}))
     (folder / "hits-orphan_seed0.csv").write_text("steps,success_rate,mean_return,wall_seconds\n1000,1.0,-1,1\n")
+    assert "hits-orphan" not in reproduce.read_runs("MomentumGate-v1")
     groups = reproduce.runs_by_learner("MomentumGate-v1", "hits")  # the orphan CSV has no record: left out
     assert {learner: sorted(names) for learner, names in groups.items()} == {
         "FastSAC": ["hits_seed0", "hits_seed1"],
