@@ -178,6 +178,7 @@ class FastSAC(SAC):
         if "features_extractor_class" not in self.policy_kwargs and is_flat_box_dict(self.observation_space):
             self.policy_kwargs["features_extractor_class"] = ConcatExtractor
         super()._setup_model()
+        self._critic_squashes: list[LogSigmoidSquash] = critic_squashes(self.critic)
         fused = self.policy_kwargs.get("optimizer_kwargs", {}).get("fused", False)
         if self.ent_coef_optimizer is not None and self.log_ent_coef is not None and fused:
             # SB3's entropy optimizer is a one-tensor Adam: fused, it is one kernel instead of a dozen ops.
@@ -190,7 +191,7 @@ class FastSAC(SAC):
             optimizers += [self.ent_coef_optimizer]
         self._update_learning_rate(optimizers)
 
-        self._critic_squashes: list[LogSigmoidSquash] = critic_squashes(self.critic)
+        self._critic_squashes = critic_squashes(self.critic)  # the policy may have been replaced (load)
         critic_parameters: list[th.Tensor] = list(self.critic.parameters())
         # What the critic optimizer steps (not a features extractor shared with the actor, not frozen layers).
         critic_trained = [

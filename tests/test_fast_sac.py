@@ -211,7 +211,6 @@ def _model_and_terminal_batch(
 
 def _one_gradient_step(model: FastSAC, replay_data: DictReplayBufferSamples) -> None:
     losses: dict[str, list[th.Tensor]] = defaultdict(list)
-    model._critic_squashes = critic_squashes(model.critic)
     model._gradient_step(replay_data, losses, [p for p in model.critic.parameters() if p.requires_grad])
 
 
