@@ -191,7 +191,6 @@ class FastSAC(SAC):
             optimizers += [self.ent_coef_optimizer]
         self._update_learning_rate(optimizers)
 
-        self._critic_squashes = critic_squashes(self.critic)  # the policy may have been replaced (load)
         critic_parameters: list[th.Tensor] = list(self.critic.parameters())
         # What the critic optimizer steps (not a features extractor shared with the actor, not frozen layers).
         critic_trained = [
