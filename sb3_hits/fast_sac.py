@@ -2,18 +2,28 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.type_aliases import DictReplayBufferSamples, GymEnv, ReplayBufferSamples, Schedule
-from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
+from stable_baselines3.common.type_aliases import (
+    DictReplayBufferSamples,
+    GymEnv,
+    PyTorchObs,
+    ReplayBufferSamples,
+    Schedule,
+)
+from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, SACPolicy
+from torch import nn
 from torch.nn import functional as F
 
 from sb3_hits.policies import LogSigmoidSquash, critic_squashes, matching_squash_gradient
@@ -23,6 +33,9 @@ SAMPLE_CHUNK = 64
 SQUASHED_CRITIC_LOSSES = ("matching", "mse")
 # Q above this through a log-sigmoid squash: the plain gradient keeps under 1% of the error's (x > 4.6).
 SATURATED_Q = -0.01
+# The constants of torch.distributions.Normal.log_prob and of SB3's tanh correction.
+LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+TANH_EPSILON = 1e-6
 
 
 class ConcatExtractor(BaseFeaturesExtractor):
@@ -74,6 +87,10 @@ class FastSAC(SAC):
     - the critics' parameters are frozen while the actor loss backpropagates (SB3 computes their gradients there
       and discards them);
     - argument validation of ``torch.distributions`` is off inside the update loop;
+    - where the features extractors only concatenate or flatten (no parameters: ``ConcatExtractor``, SB3's
+      ``FlattenExtractor``) and gSDE is off, each batch's observations are turned into features once, not once
+      per network call, and the actor's squashed Gaussian is sampled with the same tensor operations as
+      ``torch.distributions.Normal`` and SB3's tanh correction, without building distribution objects;
     - losses are logged from one stacked tensor per call instead of one ``.item()`` per step; squashed critics
       also log ``train/critic_saturated_fraction``, the share of Q-values above -0.01, where the plain gradient
       through the squash is below 1% of the error's.
@@ -168,7 +185,8 @@ class FastSAC(SAC):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_critic_squashes"]  # modules of the critic, rebuilt on load
+        # Derived from the networks at setup, rebuilt on load.
+        return [*super()._excluded_save_params(), "_critic_squashes", "_feature_keys"]
 
     def _setup_model(self) -> None:
         self.policy_kwargs = dict(self.policy_kwargs)
@@ -179,10 +197,64 @@ class FastSAC(SAC):
             self.policy_kwargs["features_extractor_class"] = ConcatExtractor
         super()._setup_model()
         self._critic_squashes: list[LogSigmoidSquash] = critic_squashes(self.critic)
+        self._feature_keys: list[str] | Literal[False] | None = self._parameter_free_features()
         fused = self.policy_kwargs.get("optimizer_kwargs", {}).get("fused", False)
         if self.ent_coef_optimizer is not None and self.log_ent_coef is not None and fused:
             # SB3's entropy optimizer is a one-tensor Adam: fused, it is one kernel instead of a dozen ops.
             self.ent_coef_optimizer = th.optim.Adam([self.log_ent_coef], lr=self.lr_schedule(1), fused=True)
+
+    def _parameter_free_features(self) -> list[str] | Literal[False] | None:
+        """
+        How the update path may build features itself: the Dict keys to concatenate (``ConcatExtractor``),
+        ``None`` to flatten a Box (``FlattenExtractor``), ``False`` when a network's features need its own call
+        (an extractor with parameters or its own preprocessing, or gSDE).
+        """
+        extractors = [self.actor.features_extractor, self.critic.features_extractor]
+        extractors.append(self.critic_target.features_extractor)
+        if self.use_sde:
+            return False
+        if all(
+            isinstance(extractor, ConcatExtractor) and type(extractor) is ConcatExtractor for extractor in extractors
+        ):
+            keys = [cast(ConcatExtractor, extractor).keys for extractor in extractors]
+            return keys[0] if keys[1] == keys[0] == keys[2] else False
+        box = self.observation_space
+        float_box = isinstance(box, spaces.Box) and np.issubdtype(box.dtype, np.floating)
+        if float_box and all(type(extractor) is FlattenExtractor for extractor in extractors):
+            return None
+        return False
+
+    def _features(self, observations: PyTorchObs) -> th.Tensor:
+        """The features every network of this learner computes from ``observations`` (direct path only)."""
+        if self._feature_keys is None:
+            assert isinstance(observations, th.Tensor)
+            return observations.float().flatten(start_dim=1)
+        assert isinstance(observations, dict) and self._feature_keys
+        return th.cat([observations[key].float() for key in self._feature_keys], dim=1)
+
+    def _actor_sample(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        A reparametrised action of the actor and its log-probability, ``Actor.action_log_prob``'s numbers.
+
+        :param features: the actor's input features
+        :return: actions in [-1, 1] and log-probabilities, shape ``(batch,)``
+        """
+        latent = self.actor.latent_pi(features)
+        mean = self.actor.mu(latent)
+        log_std_layer = cast(nn.Module, self.actor.log_std)  # a layer without gSDE (the direct path's condition)
+        log_std = th.clamp(log_std_layer(latent), LOG_STD_MIN, LOG_STD_MAX)
+        scale = log_std.exp()
+        gaussian = mean + th.empty_like(mean).normal_() * scale  # Normal.rsample
+        actions = th.tanh(gaussian)
+        log_prob = (-((gaussian - mean) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI).sum(dim=1)
+        log_prob = log_prob - th.sum(th.log(1 - actions**2 + TANH_EPSILON), dim=1)
+        return actions, log_prob
+
+    @staticmethod
+    def _q_values(critic: ContinuousCritic, features: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
+        """``ContinuousCritic.forward`` on features already built."""
+        critic_input = th.cat([features, actions], dim=1)
+        return tuple(q_network(critic_input) for q_network in critic.q_networks)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
@@ -249,9 +321,16 @@ class FastSAC(SAC):
         :param critic_trained: the critic optimizer's parameters, frozen while the actor loss backpropagates
         """
         discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+        direct = self._feature_keys is not False
+        if direct:
+            features = self._features(replay_data.observations)
+            next_features = self._features(replay_data.next_observations)
         if self.use_sde:
             self.actor.reset_noise()
-        actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
+        if direct:
+            actions_pi, log_prob = self._actor_sample(features)
+        else:
+            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
         log_prob = log_prob.reshape(-1, 1)
 
         if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
@@ -267,8 +346,12 @@ class FastSAC(SAC):
         losses["ent_coef"].append(ent_coef.reshape(()))
 
         with th.no_grad():
-            next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
-            next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
+            if direct:
+                next_actions, next_log_prob = self._actor_sample(next_features)
+                next_q_values = th.cat(self._q_values(self.critic_target, next_features, next_actions), dim=1)
+            else:
+                next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
+                next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
             next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
             next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
             target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
@@ -276,7 +359,10 @@ class FastSAC(SAC):
         squashes = self._critic_squashes
         matching = self.squashed_critic_loss == "matching"
         with matching_squash_gradient(squashes, enabled=matching):
-            current_q_values = self.critic(replay_data.observations, replay_data.actions)
+            if direct:
+                current_q_values = self._q_values(self.critic, features, replay_data.actions)
+            else:
+                current_q_values = self.critic(replay_data.observations, replay_data.actions)
         if squashes and matching:
             # A soft target above 0 (an entropy bonus larger than the cost) is out of the squash's range: aim at 0,
             # where the pull fades as Q nears it, instead of a constant pull that would drag the shared weights.
@@ -295,7 +381,10 @@ class FastSAC(SAC):
         # backward skips the critics' weight gradients (the actor's are unchanged).
         for parameter in critic_trained:
             parameter.requires_grad_(False)
-        q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
+        if direct:
+            q_values_pi = th.cat(self._q_values(self.critic, features, actions_pi), dim=1)
+        else:
+            q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
         min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
         actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
         losses["actor_loss"].append(actor_loss.detach())

@@ -266,3 +266,36 @@ def test_mse_squashed_critic_loss_matches_sb3_sac() -> None:
         np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-5)
     matching = _trained(FastSAC, policy=policy, policy_kwargs=unfused)
     assert not all(np.allclose(a, b, atol=1e-5) for a, b in zip(_parameters(reference), _parameters(matching)))
+
+
+def _trained_on_one_path(direct: bool, env_id: str, policy: str) -> FastSAC:
+    model = FastSAC(
+        policy,
+        gym.make(env_id),
+        learning_starts=200,
+        batch_size=64,
+        policy_kwargs={"net_arch": [16, 16]},
+        seed=3,
+    )
+    if not direct:
+        model._feature_keys = False  # every network call builds its own features, through torch.distributions
+    return model.learn(300)
+
+
+@pytest.mark.parametrize(("env_id", "policy"), [("MomentumGate-v1", "MultiInputPolicy"), ("Pendulum-v1", "MlpPolicy")])
+def test_direct_update_path_gives_the_generic_paths_numbers(env_id: str, policy: str) -> None:
+    direct = _trained_on_one_path(True, env_id, policy)
+    dict_keys = ["achieved_goal", "desired_goal", "observation"]
+    assert direct._feature_keys == (dict_keys if policy == "MultiInputPolicy" else None)
+    generic = _trained_on_one_path(False, env_id, policy)
+    assert direct._n_updates == generic._n_updates == 100
+    for expected, actual in zip(_parameters(generic), _parameters(direct)):
+        np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-6)
+
+
+def test_direct_path_only_for_parameter_free_features() -> None:
+    env = gym.make("MomentumGate-v1")
+    assert FastSAC("MultiInputPolicy", env, use_sde=True)._feature_keys is False
+    combined = {"features_extractor_class": CombinedExtractor}
+    assert FastSAC("MultiInputPolicy", env, policy_kwargs=combined)._feature_keys is False
+    assert FastSAC("MlpPolicy", gym.make("Pendulum-v1"))._feature_keys is None

@@ -1,0 +1,148 @@
+"""
+How far a trained HiTS lower level gets on Platforms-v1 when its timed subgoals explore.
+
+HER teaches the higher level to reach the goal on the ledge only once some training episode has brought the ball
+near it. This script measures how often that happens: the lower level of a trained run (stochastic, as in
+training) follows timed subgoals from one of two sources, for ``--episodes`` episodes of 10 subgoals each:
+
+* ``policy``: the run's own higher level, sampling its actions (SAC's stochastic policy, without the
+  training's share of uniform random actions);
+* ``uniform``: subgoals uniform in the subgoal space, Δt uniform in [1, Δt_max] (a higher level that only
+  explores, as one with a saturated critic and a large fixed α does).
+
+The lower level samples its actions too (no uniform random actions).
+
+For each source it prints the share of episodes that reach each stage of the solution (the trigger fired, the
+ball high on the elevator, on platform1, high on platform1, on the ledge, at the goal) and writes
+``benchmarks/results/Platforms-v1/exploration_<run>.md``:
+
+    python benchmarks/platforms_exploration.py --run hits_seed0 --episodes 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from sb3_hits import HiTS
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "Platforms-v1"
+
+# Stages of the solution, each a test on the ball's position (x, y) and whether the trigger has fired.
+STAGES: dict[str, Any] = {
+    "trigger fired": None,  # read off the env
+    "high on the elevator (x > 0.5, y > -0.3)": lambda x, y: (x > 0.5) & (y > -0.3),
+    "on platform1 (0 < x < 0.5, y > -0.1)": lambda x, y: (x > 0.0) & (x < 0.5) & (y > -0.1),
+    "high on platform1 (0 < x < 0.5, y > 0.2)": lambda x, y: (x > 0.0) & (x < 0.5) & (y > 0.2),
+    "on the ledge (x < 0, y > 0.4)": lambda x, y: (x < 0.0) & (y > 0.4),
+    "goal reached": None,  # the env's success
+}
+
+
+def uniform_subgoal(model: HiTS, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """A timed subgoal uniform in the subgoal box, Δt uniform in [1, Δt_max]."""
+    assert model.subgoal_spec is not None and model.delta_t_max is not None
+    space = model.subgoal_spec.space
+    subgoal = rng.uniform(space.low, space.high).astype(np.float32)
+    return subgoal, float(rng.uniform(1.0, model.delta_t_max))
+
+
+def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -> dict[str, bool]:
+    """
+    One episode of 10 timed subgoals; the stages it reached.
+
+    :param model: a trained HiTS model of Platforms-v1
+    :param source: ``"policy"`` or ``"uniform"``
+    :param seed: env seed
+    :param rng: draws the uniform subgoals
+    """
+    import gymnasium as gym
+
+    env = gym.make("Platforms-v1")
+    platforms = env.unwrapped
+    observation, _ = env.reset(seed=seed)
+    reached = dict.fromkeys(STAGES, False)
+    budget = model.subgoal_budget or 10
+    state: tuple[np.ndarray, ...] | None = None
+    subgoals = 0
+    while True:
+        if state is None or float(state[1][0]) <= 0.0:  # the last timed subgoal's time is up
+            if subgoals == budget:
+                return reached
+            subgoals += 1
+            if source == "uniform":
+                subgoal, delta_t = uniform_subgoal(model, rng)
+                state = (subgoal[None], np.array([delta_t]), np.array([subgoals]))
+        # With time left in `state`, predict keeps the given subgoal; without, the higher level picks one.
+        action, state = model.predict(observation, state, deterministic=False)
+        observation, _, terminated, truncated, _ = env.step(action)
+        x, y = (float(value) for value in observation["observation"][:2])
+        for name, test in STAGES.items():
+            if test is not None and test(x, y):
+                reached[name] = True
+        if platforms._trigger_step is not None:
+            reached["trigger fired"] = True
+        if terminated:
+            reached["goal reached"] = True
+        if terminated or truncated:
+            return reached
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[1], formatter_class=argparse.RawTextHelpFormatter
+    )
+    parser.add_argument("--run", required=True, help="a HiTS run on Platforms-v1, e.g. hits_seed0")
+    parser.add_argument("--episodes", type=int, default=200, help="episodes per source")
+    parser.add_argument("--sources", nargs="+", default=["policy", "uniform"], choices=["policy", "uniform"])
+    parser.add_argument("--seed", type=int, default=0, help="seeds the env resets and the uniform subgoals")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        sys.exit(f"--episodes must be at least 1, got {args.episodes}.")
+
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    th.set_num_threads(1)
+    th.manual_seed(args.seed)
+    model_path = RESULTS / "checkpoints" / args.run / "model.zip"
+    if not model_path.exists():
+        sys.exit(
+            f"No checkpoint at {model_path}: name a HiTS run of benchmarks/results/Platforms-v1 (e.g. hits_seed0)."
+        )
+    model = HiTS.load(model_path, env=gym.make("Platforms-v1"))
+    shares: dict[str, dict[str, float]] = {}
+    for source in args.sources:
+        rng = np.random.default_rng(args.seed)
+        counts = dict.fromkeys(STAGES, 0)
+        for episode in range(args.episodes):
+            for name, hit in run_episode(model, source, args.seed * 100_000 + episode, rng).items():
+                counts[name] += int(hit)
+        shares[source] = {name: count / args.episodes for name, count in counts.items()}
+        print(f"{source}: " + ", ".join(f"{name} {share:.3f}" for name, share in shares[source].items()), flush=True)
+    command = "python benchmarks/platforms_exploration.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    lines = [
+        f"# Platforms-v1: how far the lower level of `{args.run}` gets while exploring",
+        "",
+        f"Produced by `{command.strip()}` (see the script's docstring). At {model.num_timesteps:,} training steps; "
+        f"{args.episodes} episodes per source; share of episodes that reached each stage at least once.",
+        "",
+        "| stage | " + " | ".join(shares) + " |",
+        "|---|" + "---|" * len(shares),
+    ]
+    lines += [f"| {name} | " + " | ".join(f"{shares[s][name]:.3f}" for s in shares) + " |" for name in STAGES]
+    output = RESULTS / f"exploration_{args.run}.md"
+    output.write_text("\n".join(lines) + "\n")
+    print(f"wrote {output}")
+
+
+if __name__ == "__main__":
+    main()
