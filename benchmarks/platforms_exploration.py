@@ -17,6 +17,14 @@ ball high on the elevator, on platform1, high on platform1, on the ledge, at the
 ``benchmarks/results/Platforms-v1/exploration_<run>.md``:
 
     python benchmarks/platforms_exploration.py --run hits_seed0 --episodes 200
+
+With ``--replay`` it also counts, in the run's lower-level replay buffer (``benchmarks/checkpoints/``, not in git),
+the share of stored transitions whose ball position lies in each stage's region.
+
+The file also gives the env's boarding window, no learner involved: the ball waits k = 0 … 129 steps at the
+start, then rolls right at full force; the launches after which it rides the elevator up (rather than rolling
+into the pit beneath it or bouncing off its side) and their arrival steps at the pit modulo the elevator's
+period (≈ 125.7 steps, lowest at ≈ 18.8).
 """
 
 from __future__ import annotations
@@ -93,6 +101,64 @@ def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -
             return reached
 
 
+ELEVATOR_PERIOD = 2 * np.pi / 3 * 60  # steps: ω = 3 rad/s at 60 steps/s
+
+
+def boarding_window(waits: int = 130) -> list[int]:
+    """
+    Arrival steps (modulo the elevator's period) of the full-force launches from the start that board the elevator.
+
+    :param waits: launches after waiting 0 … ``waits - 1`` steps at rest
+    :return: sorted arrival phases (steps) of the launches that rode the elevator up to y > -0.3
+    """
+    import gymnasium as gym
+
+    env = gym.make("Platforms-v1")
+    phases = []
+    for wait in range(waits):
+        observation, _ = env.reset(seed=0)
+        for _ in range(wait):
+            observation, *_ = env.step(np.zeros(1, dtype=np.float32))
+        step, arrival, highest, lowest = wait, None, -np.inf, np.inf
+        while step < 499 and (arrival is None or step - arrival <= 110):
+            x = float(observation["observation"][0])
+            # Full force until over the pit, then hold the ball near the elevator's middle.
+            force = 1.0 if x < 0.62 else (-0.3 if x > 0.8 else 0.0)
+            observation, _, terminated, truncated, _ = env.step(np.array([force], dtype=np.float32))
+            step += 1
+            x, y = (float(value) for value in observation["observation"][:2])
+            if arrival is None and x > 0.5:
+                arrival = step
+            if arrival is not None:
+                highest, lowest = max(highest, y), min(lowest, y)
+            if terminated or truncated:
+                break
+        if arrival is not None and highest > -0.3 and lowest > -0.9:
+            phases.append(round(arrival % ELEVATOR_PERIOD))
+    return sorted(phases)
+
+
+def replay_shares(run: str) -> tuple[int, dict[str, float]]:
+    """
+    Shares of the lower level's stored transitions with the ball in each stage's region (and in the pit).
+
+    :param run: a HiTS run on Platforms-v1 whose buffers are under ``benchmarks/checkpoints/Platforms-v1/``
+    :return: the number of stored transitions and the shares
+    """
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    path = RESULTS.parent.parent / "checkpoints" / "Platforms-v1" / f"{run}_buffers.pkl"
+    if not path.exists():
+        sys.exit(f"No replay buffers at {path} (they are not in git): run without --replay.")
+    lower = load_from_pkl(path)["level_0"]
+    stored = lower.buffer_size if lower.full else lower.pos
+    position = lower.observations["observation"][:stored, 0, :2]
+    x, y = position[:, 0], position[:, 1]
+    shares = {name: float(np.mean(test(x, y))) for name, test in STAGES.items() if test is not None}
+    shares["in the pit beneath the elevator (x > 0.5, y < -0.9)"] = float(np.mean((x > 0.5) & (y < -0.9)))
+    return stored, shares
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[1], formatter_class=argparse.RawTextHelpFormatter
@@ -101,6 +167,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=200, help="episodes per source")
     parser.add_argument("--sources", nargs="+", default=["policy", "uniform"], choices=["policy", "uniform"])
     parser.add_argument("--seed", type=int, default=0, help="seeds the env resets and the uniform subgoals")
+    parser.add_argument("--replay", action="store_true", help="also count the run's stored lower-level transitions")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         sys.exit(f"--episodes must be at least 1, got {args.episodes}.")
@@ -139,6 +206,18 @@ def main(argv: list[str] | None = None) -> None:
         "|---|" + "---|" * len(shares),
     ]
     lines += [f"| {name} | " + " | ".join(f"{shares[s][name]:.3f}" for s in shares) + " |" for name in STAGES]
+    if args.replay:
+        stored, replay = replay_shares(args.run)
+        heading = f"The run's lower-level replay buffer ({stored:,} transitions, the latest): share with the ball"
+        lines += ["", heading, ""]
+        lines += ["| region | share |", "|---|---|"] + [f"| {name} | {share:.5f} |" for name, share in replay.items()]
+    phases = boarding_window()
+    lines += [
+        "",
+        f"Boarding window (no learner): {len(phases)} of 130 full-force launches from the start, one per waiting "
+        f"time 0 … 129 steps, ride the elevator up; they reach the pit at steps {min(phases)} to {max(phases)} "
+        f"modulo the elevator's period of {ELEVATOR_PERIOD:.1f} (lowest at ≈ 18.8).",
+    ]
     output = RESULTS / f"exploration_{args.run}.md"
     output.write_text("\n".join(lines) + "\n")
     print(f"wrote {output}")
