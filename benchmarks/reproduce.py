@@ -58,6 +58,14 @@ PAPER = {
     "UR5Reacher-v1": (1.5e5, {"hits": 1.0, "hac": 1.0, "sac": 1.0}),
     "AntFourRooms-v1": (1.2e6, {"hits": 0.92, "hac": 0.95, "sac": 0.32}),
 }
+# The original's runtime per seed on one Xeon 8360Y core (SPEC §4), in minutes per 1e5 env steps.
+PAPER_MINUTES_PER_1E5 = {
+    "Platforms-v1": 12 * 60 / 50,
+    "Drawbridge-v1": 0.5 * 60 / 5,
+    "Tennis2D-v1": 28 * 60 / 200,
+    "UR5Reacher-v1": 0.7 * 60 / 5,
+    "AntFourRooms-v1": 1.6 * 60 / 12,
+}
 
 
 def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> dict[str, Any]:
@@ -458,9 +466,10 @@ def report(env_id: str) -> None:
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
         "",
         "| algo | seeds | learner | steps reached (per seed) | mean ± std at the last common evaluation | "
-        "mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) |",
-        "|---|---|---|---|---|---|---|---|",
+        "mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) | the original's |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
+    original = f"{PAPER_MINUTES_PER_1E5[env_id]:.1f} min" if env_id in PAPER_MINUTES_PER_1E5 else "–"
     for algo, seeds in sorted(runs.items()):
         steps, mean, std = mean_curve(seeds, metric)
         axis.plot(steps, mean, label=f"{algo} ({len(seeds)} seeds)")
@@ -474,10 +483,13 @@ def report(env_id: str) -> None:
         paper = f"{paper_values[base_algo]} at {paper_steps:.1e}" if base_algo in paper_values else "–"
         table.append(
             f"| {algo} | {len(seeds)} | {learners} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
-            f"| {recent} | {paper} | {per_1e5} min |"
+            f"| {recent} | {paper} | {per_1e5} min | {original} |"
         )
     commands = sorted(json.loads(path.read_text())["command"] for path in (RESULTS / env_id).glob("*_seed*.json"))
     table += [
+        "",
+        "The original's wall-clock: its HiTS runs on one Xeon 8360Y core (the paper's runtimes, SPEC §4); here one",
+        "core of this 2-core machine per run, often beside other runs.",
         "",
         "Produced by (each resumable; then `python benchmarks/reproduce.py report --env " + env_id + "`):",
         "",
