@@ -125,6 +125,9 @@ def test_hits_levels_are_fast_sac_and_reload(tmp_path) -> None:
     model.save(tmp_path / "model")
     loaded = HiTS.load(tmp_path / "model", env=gym.make("MomentumGate-v1"))
     assert all(type(level) is FastSAC for level in loaded.levels)
+    # The direct update path is set up again on load (the levels' Dict observations are concatenated).
+    assert [level._feature_keys for level in loaded.levels] == [level._feature_keys for level in model.levels]
+    assert all(isinstance(level._feature_keys, list) for level in loaded.levels)
     for expected, actual in zip(_parameters(model.levels[0]), _parameters(loaded.levels[0])):
         np.testing.assert_array_equal(actual, expected)
 
