@@ -7,13 +7,17 @@ training) follows timed subgoals from one of two sources, for ``--episodes`` epi
 
 * ``policy``: the run's own higher level, sampling its actions (SAC's stochastic policy, without the
   training's share of uniform random actions);
+* ``policy-deterministic-lower``: the same, with the lower level taking its mean actions (as while a subgoal is
+  tested with ``deterministic_testing=True``; the first step of each segment comes from the sampling call that
+  draws the subgoal);
 * ``uniform``: subgoals uniform in the subgoal space, Δt uniform in [1, Δt_max] (a higher level that only
   explores, as one with a saturated critic and a large fixed α does).
 
 The lower level samples its actions too (no uniform random actions).
 
 For each source it prints the share of episodes that reach each stage of the solution (the trigger fired, the
-ball high on the elevator, on platform1, high on platform1, on the ledge, at the goal) and writes
+ball high on the elevator, on platform1, high on platform1, on the ledge, at the goal) and the share of timed
+subgoals the lower level missed when their time ran out, and writes
 ``benchmarks/results/Platforms-v1/exploration_<run>.md``:
 
     python benchmarks/platforms_exploration.py --run hits_seed0 --episodes 200
@@ -60,14 +64,18 @@ def uniform_subgoal(model: HiTS, rng: np.random.Generator) -> tuple[np.ndarray, 
     return subgoal, float(rng.uniform(1.0, model.delta_t_max))
 
 
-def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -> dict[str, bool]:
+SOURCES = ("policy", "policy-deterministic-lower", "uniform")
+
+
+def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -> tuple[dict[str, bool], int, int]:
     """
-    One episode of 10 timed subgoals; the stages it reached.
+    One episode of 10 timed subgoals; the stages it reached and how many of its timed subgoals were missed.
 
     :param model: a trained HiTS model of Platforms-v1
-    :param source: ``"policy"`` or ``"uniform"``
+    :param source: one of :data:`SOURCES`
     :param seed: env seed
     :param rng: draws the uniform subgoals
+    :return: the stages reached, timed subgoals missed and timed subgoals whose time ran out
     """
     import gymnasium as gym
 
@@ -76,19 +84,27 @@ def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -
     observation, _ = env.reset(seed=seed)
     reached = dict.fromkeys(STAGES, False)
     budget = model.subgoal_budget or 10
+    assert model.subgoal_spec is not None
+    spec = model.subgoal_spec
     state: tuple[np.ndarray, ...] | None = None
-    subgoals = 0
+    subgoals = missed = timed_out = 0
     while True:
-        if state is None or float(state[1][0]) <= 0.0:  # the last timed subgoal's time is up
+        new_subgoal = state is None or float(state[1][0]) <= 0.0  # the last timed subgoal's time is up
+        if new_subgoal:
             if subgoals == budget:
-                return reached
+                return reached, missed, timed_out
             subgoals += 1
             if source == "uniform":
                 subgoal, delta_t = uniform_subgoal(model, rng)
                 state = (subgoal[None], np.array([delta_t]), np.array([subgoals]))
         # With time left in `state`, predict keeps the given subgoal; without, the higher level picks one.
-        action, state = model.predict(observation, state, deterministic=False)
+        deterministic = source == "policy-deterministic-lower" and not new_subgoal
+        action, state = model.predict(observation, state, deterministic=deterministic)
         observation, _, terminated, truncated, _ = env.step(action)
+        if float(state[1][0]) <= 0.0 and not (terminated or truncated):
+            achieved = spec.achieved_subgoal(observation["observation"][None])
+            missed += int(not spec.is_achieved(achieved, state[0])[0])
+            timed_out += 1
         x, y = (float(value) for value in observation["observation"][:2])
         for name, test in STAGES.items():
             if test is not None and test(x, y):
@@ -98,7 +114,7 @@ def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -
         if terminated:
             reached["goal reached"] = True
         if terminated or truncated:
-            return reached
+            return reached, missed, timed_out
 
 
 ELEVATOR_PERIOD = 2 * np.pi / 3 * 60  # steps: ω = 3 rad/s at 60 steps/s
@@ -165,7 +181,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--run", required=True, help="a HiTS run on Platforms-v1, e.g. hits_seed0")
     parser.add_argument("--episodes", type=int, default=200, help="episodes per source")
-    parser.add_argument("--sources", nargs="+", default=["policy", "uniform"], choices=["policy", "uniform"])
+    parser.add_argument("--sources", nargs="+", default=list(SOURCES), choices=SOURCES)
     parser.add_argument("--seed", type=int, default=0, help="seeds the env resets and the uniform subgoals")
     parser.add_argument("--replay", action="store_true", help="also count the run's stored lower-level transitions")
     args = parser.parse_args(argv)
@@ -190,10 +206,14 @@ def main(argv: list[str] | None = None) -> None:
     for source in args.sources:
         rng = np.random.default_rng(args.seed)
         counts = dict.fromkeys(STAGES, 0)
+        missed = timed_out = 0
         for episode in range(args.episodes):
-            for name, hit in run_episode(model, source, args.seed * 100_000 + episode, rng).items():
+            reached, episode_missed, episode_timed_out = run_episode(model, source, args.seed * 100_000 + episode, rng)
+            for name, hit in reached.items():
                 counts[name] += int(hit)
+            missed, timed_out = missed + episode_missed, timed_out + episode_timed_out
         shares[source] = {name: count / args.episodes for name, count in counts.items()}
+        shares[source]["timed subgoals missed (share of those whose time ran out)"] = missed / max(timed_out, 1)
         print(f"{source}: " + ", ".join(f"{name} {share:.3f}" for name, share in shares[source].items()), flush=True)
     command = "python benchmarks/platforms_exploration.py " + " ".join(argv if argv is not None else sys.argv[1:])
     lines = [
@@ -205,7 +225,8 @@ def main(argv: list[str] | None = None) -> None:
         "| stage | " + " | ".join(shares) + " |",
         "|---|" + "---|" * len(shares),
     ]
-    lines += [f"| {name} | " + " | ".join(f"{shares[s][name]:.3f}" for s in shares) + " |" for name in STAGES]
+    rows = list(next(iter(shares.values())))
+    lines += [f"| {name} | " + " | ".join(f"{shares[s][name]:.3f}" for s in shares) + " |" for name in rows]
     if args.replay:
         stored, replay = replay_shares(args.run)
         heading = f"The run's lower-level replay buffer ({stored:,} transitions, the latest): share with the ball"
