@@ -213,9 +213,7 @@ class FastSAC(SAC):
         extractors.append(self.critic_target.features_extractor)
         if self.use_sde:
             return False
-        if all(
-            isinstance(extractor, ConcatExtractor) and type(extractor) is ConcatExtractor for extractor in extractors
-        ):
+        if all(type(extractor) is ConcatExtractor for extractor in extractors):  # not a subclass with parameters
             keys = [cast(ConcatExtractor, extractor).keys for extractor in extractors]
             return keys[0] if keys[1] == keys[0] == keys[2] else False
         box = self.observation_space
