@@ -11,6 +11,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim
@@ -22,7 +23,7 @@ from stable_baselines3.common.type_aliases import (
     ReplayBufferSamples,
     Schedule,
 )
-from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, SACPolicy
+from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, Actor, SACPolicy
 from torch import nn
 from torch.nn import functional as F
 
@@ -88,9 +89,10 @@ class FastSAC(SAC):
       and discards them);
     - argument validation of ``torch.distributions`` is off inside the update loop;
     - where the features extractors only concatenate or flatten (no parameters: ``ConcatExtractor``, SB3's
-      ``FlattenExtractor``) and gSDE is off, each batch's observations are turned into features once, not once
-      per network call, and the actor's squashed Gaussian is sampled with the same tensor operations as
-      ``torch.distributions.Normal`` and SB3's tanh correction, without building distribution objects;
+      ``FlattenExtractor``), gSDE is off and the actor and critics are SB3's own classes (no overridden
+      methods), each batch's observations are turned into features once, not once per network call, and the
+      actor's squashed Gaussian is sampled with the same tensor operations as ``torch.distributions.Normal``
+      and SB3's tanh correction, without building distribution objects;
     - losses are logged from one stacked tensor per call instead of one ``.item()`` per step; squashed critics
       also log ``train/critic_saturated_fraction``, the share of Q-values above -0.01, where the plain gradient
       through the squash is below 1% of the error's.
@@ -211,7 +213,7 @@ class FastSAC(SAC):
         """
         extractors = [self.actor.features_extractor, self.critic.features_extractor]
         extractors.append(self.critic_target.features_extractor)
-        if self.use_sde:
+        if self.use_sde or not self._stock_networks():
             return False
         if all(type(extractor) is ConcatExtractor for extractor in extractors):  # not a subclass with parameters
             keys = [cast(ConcatExtractor, extractor).keys for extractor in extractors]
@@ -221,6 +223,24 @@ class FastSAC(SAC):
         if float_box and all(type(extractor) is FlattenExtractor for extractor in extractors):
             return None
         return False
+
+    def _stock_networks(self) -> bool:
+        """Whether the actor and critics compute what SB3's ``Actor`` and ``ContinuousCritic`` do (no overrides)."""
+        actor_type, critic_types = type(self.actor), (type(self.critic), type(self.critic_target))
+        stock_actor = all(
+            getattr(actor_type, name) is getattr(Actor, name)
+            for name in ("action_log_prob", "get_action_dist_params", "extract_features")
+        )
+        stock_critics = all(
+            critic_type.forward is ContinuousCritic.forward
+            and critic_type.extract_features is ContinuousCritic.extract_features
+            for critic_type in critic_types
+        )
+        distribution = self.actor.action_dist
+        stock_distribution = (
+            type(distribution) is SquashedDiagGaussianDistribution and distribution.epsilon == TANH_EPSILON
+        )
+        return stock_actor and stock_critics and stock_distribution
 
     def _features(self, observations: PyTorchObs) -> th.Tensor:
         """The features every network of this learner computes from ``observations`` (direct path only)."""

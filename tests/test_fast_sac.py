@@ -10,8 +10,10 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import SAC
-from stable_baselines3.common.torch_layers import CombinedExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+from stable_baselines3.sac.policies import Actor
+from stable_baselines3.sac.policies import MlpPolicy as SACMlpPolicy
 from stable_baselines3.sac.policies import MultiInputPolicy as SACMultiInputPolicy
 
 import sb3_hits_envs  # noqa: F401
@@ -271,7 +273,7 @@ def test_mse_squashed_critic_loss_matches_sb3_sac() -> None:
     assert not all(np.allclose(a, b, atol=1e-5) for a, b in zip(_parameters(reference), _parameters(matching)))
 
 
-def _trained_on_one_path(direct: bool, env_id: str, policy: str) -> FastSAC:
+def _trained_on_one_path(direct: bool, env_id: str, policy: str, log_std_bias: float | None = None) -> FastSAC:
     model = FastSAC(
         policy,
         gym.make(env_id),
@@ -280,9 +282,23 @@ def _trained_on_one_path(direct: bool, env_id: str, policy: str) -> FastSAC:
         policy_kwargs={"net_arch": [16, 16]},
         seed=3,
     )
+    if log_std_bias is not None:
+        th.nn.init.constant_(model.actor.log_std.bias, log_std_bias)  # type: ignore[union-attr]
     if not direct:
         model._feature_keys = False  # every network call builds its own features, through torch.distributions
-    return model.learn(300)
+    samples = 0
+    actor_sample = model._actor_sample
+
+    def counting_actor_sample(features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        nonlocal samples
+        samples += 1
+        return actor_sample(features)
+
+    model._actor_sample = counting_actor_sample  # type: ignore[method-assign]
+    model.learn(300)
+    # Two actor samples per update (current and next observations) on the direct path, none on the generic one.
+    assert samples == (2 * model._n_updates if direct else 0)
+    return model
 
 
 @pytest.mark.parametrize(("env_id", "policy"), [("MomentumGate-v1", "MultiInputPolicy"), ("Pendulum-v1", "MlpPolicy")])
@@ -296,9 +312,31 @@ def test_direct_update_path_gives_the_generic_paths_numbers(env_id: str, policy:
         np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-6)
 
 
-def test_direct_path_only_for_parameter_free_features() -> None:
+def test_direct_path_matches_where_the_log_std_clamp_binds() -> None:
+    # A log-std layer biased to 10 is clamped to 2 (SB3's LOG_STD_MAX): the clamp's zero gradient must match too.
+    direct = _trained_on_one_path(True, "Pendulum-v1", "MlpPolicy", log_std_bias=10.0)
+    generic = _trained_on_one_path(False, "Pendulum-v1", "MlpPolicy", log_std_bias=10.0)
+    for expected, actual in zip(_parameters(generic), _parameters(direct)):
+        np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-6)
+
+
+class _ShiftedLogProbActor(Actor):
+    def action_log_prob(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:  # type: ignore[override]
+        actions, log_prob = super().action_log_prob(obs)
+        return actions, log_prob + 1.0
+
+
+class _ShiftedLogProbPolicy(SACMlpPolicy):
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return _ShiftedLogProbActor(**actor_kwargs).to(self.device)
+
+
+def test_direct_path_only_for_parameter_free_features_and_stock_networks() -> None:
     env = gym.make("MomentumGate-v1")
     assert FastSAC("MultiInputPolicy", env, use_sde=True)._feature_keys is False
     combined = {"features_extractor_class": CombinedExtractor}
     assert FastSAC("MultiInputPolicy", env, policy_kwargs=combined)._feature_keys is False
     assert FastSAC("MlpPolicy", gym.make("Pendulum-v1"))._feature_keys is None
+    # An actor that overrides action_log_prob keeps its own computation.
+    assert FastSAC(_ShiftedLogProbPolicy, gym.make("Pendulum-v1"))._feature_keys is False
