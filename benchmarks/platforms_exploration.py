@@ -2,18 +2,18 @@
 How far a trained HiTS lower level gets on Platforms-v1 when its timed subgoals explore.
 
 HER teaches the higher level to reach the goal on the ledge only once some training episode has brought the ball
-near it. This script measures how often that happens: the lower level of a trained run (stochastic, as in
-training) follows timed subgoals from one of two sources, for ``--episodes`` episodes of 10 subgoals each:
+near it. This script measures how often that happens: the lower level of a trained run follows timed subgoals
+from one of three sources, for ``--episodes`` episodes of 10 subgoals each:
 
 * ``policy``: the run's own higher level, sampling its actions (SAC's stochastic policy, without the
   training's share of uniform random actions);
 * ``policy-deterministic-lower``: the same, with the lower level taking its mean actions (as while a subgoal is
   tested with ``deterministic_testing=True``; the first step of each segment comes from the sampling call that
   draws the subgoal);
-* ``uniform``: subgoals uniform in the subgoal space, Δt uniform in [1, Δt_max] (a higher level that only
-  explores, as one with a saturated critic and a large fixed α does).
+* ``uniform``: subgoals uniform in the subgoal space, Δt uniform in [Δt_min, Δt_max] (the training's random
+  timed subgoals; a higher level that only explores).
 
-The lower level samples its actions too (no uniform random actions).
+Except in ``policy-deterministic-lower``, the lower level samples its actions (no uniform random actions).
 
 For each source it prints the share of episodes that reach each stage of the solution (the trigger fired, the
 ball high on the elevator, on platform1, high on platform1, on the ledge, at the goal) and the share of timed
@@ -26,9 +26,10 @@ With ``--replay`` it also counts, in the run's lower-level replay buffer (``benc
 the share of stored transitions whose ball position lies in each stage's region.
 
 The file also gives the env's boarding window, no learner involved: the ball waits k = 0 … 129 steps at the
-start, then rolls right at full force; the launches after which it rides the elevator up (rather than rolling
-into the pit beneath it or bouncing off its side) and their arrival steps at the pit modulo the elevator's
-period (≈ 125.7 steps, lowest at ≈ 18.8).
+start, then rolls right at full force until it is over the pit (and is then held near the elevator's middle);
+the launches after which it rides the elevator up (rather than rolling into the pit beneath it or bouncing off
+its side), their waiting times and their arrival steps at the pit modulo the elevator's period (≈ 125.7 steps,
+lowest at ≈ 18.8).
 """
 
 from __future__ import annotations
@@ -57,11 +58,11 @@ STAGES: dict[str, Any] = {
 
 
 def uniform_subgoal(model: HiTS, rng: np.random.Generator) -> tuple[np.ndarray, float]:
-    """A timed subgoal uniform in the subgoal box, Δt uniform in [1, Δt_max]."""
+    """A timed subgoal uniform in the subgoal box, Δt uniform in [Δt_min, Δt_max] (as training's random ones)."""
     assert model.subgoal_spec is not None and model.delta_t_max is not None
     space = model.subgoal_spec.space
     subgoal = rng.uniform(space.low, space.high).astype(np.float32)
-    return subgoal, float(rng.uniform(1.0, model.delta_t_max))
+    return subgoal, float(rng.uniform(model.delta_t_min, model.delta_t_max))
 
 
 SOURCES = ("policy", "policy-deterministic-lower", "uniform")
@@ -120,17 +121,18 @@ def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -
 ELEVATOR_PERIOD = 2 * np.pi / 3 * 60  # steps: ω = 3 rad/s at 60 steps/s
 
 
-def boarding_window(waits: int = 130) -> list[int]:
+def boarding_window(waits: int = 130) -> list[tuple[int, int]]:
     """
-    Arrival steps (modulo the elevator's period) of the full-force launches from the start that board the elevator.
+    The full-force launches from the start that board the elevator.
 
     :param waits: launches after waiting 0 … ``waits - 1`` steps at rest
-    :return: sorted arrival phases (steps) of the launches that rode the elevator up to y > -0.3
+    :return: per launch that rode the elevator up to y > -0.3: its waiting time and its arrival step at the pit
+        modulo the elevator's period
     """
     import gymnasium as gym
 
     env = gym.make("Platforms-v1")
-    phases = []
+    boarded = []
     for wait in range(waits):
         observation, _ = env.reset(seed=0)
         for _ in range(wait):
@@ -150,8 +152,8 @@ def boarding_window(waits: int = 130) -> list[int]:
             if terminated or truncated:
                 break
         if arrival is not None and highest > -0.3 and lowest > -0.9:
-            phases.append(round(arrival % ELEVATOR_PERIOD))
-    return sorted(phases)
+            boarded.append((wait, round(arrival % ELEVATOR_PERIOD)))
+    return boarded
 
 
 def replay_shares(run: str) -> tuple[int, dict[str, float]]:
@@ -204,7 +206,9 @@ def main(argv: list[str] | None = None) -> None:
     model = HiTS.load(model_path, env=gym.make("Platforms-v1"))
     shares: dict[str, dict[str, float]] = {}
     for source in args.sources:
+        # Each source draws from its own seeded generators, whichever sources run before it.
         rng = np.random.default_rng(args.seed)
+        th.manual_seed(args.seed)
         counts = dict.fromkeys(STAGES, 0)
         missed = timed_out = 0
         for episode in range(args.episodes):
@@ -232,12 +236,18 @@ def main(argv: list[str] | None = None) -> None:
         heading = f"The run's lower-level replay buffer ({stored:,} transitions, the latest): share with the ball"
         lines += ["", heading, ""]
         lines += ["| region | share |", "|---|---|"] + [f"| {name} | {share:.5f} |" for name, share in replay.items()]
-    phases = boarding_window()
+    boarded = boarding_window()
+    waits, phases = [wait for wait, _ in boarded], sorted(phase for _, phase in boarded)
+    window = (
+        f"after waiting {min(waits)} to {max(waits)} steps; they reach the pit at arrival phases "
+        f"{', '.join(map(str, phases))} (steps modulo the elevator's period of {ELEVATOR_PERIOD:.1f}, lowest at ≈ 18.8)"
+        if boarded
+        else "none"
+    )
     lines += [
         "",
-        f"Boarding window (no learner): {len(phases)} of 130 full-force launches from the start, one per waiting "
-        f"time 0 … 129 steps, ride the elevator up; they reach the pit at steps {min(phases)} to {max(phases)} "
-        f"modulo the elevator's period of {ELEVATOR_PERIOD:.1f} (lowest at ≈ 18.8).",
+        f"Boarding window (no learner): {len(boarded)} of 130 launches from the start (one per waiting time 0 … 129 "
+        f"steps, full force until over the pit) ride the elevator up: {window}.",
     ]
     output = RESULTS / f"exploration_{args.run}.md"
     output.write_text("\n".join(lines) + "\n")
