@@ -469,7 +469,6 @@ def report(env_id: str) -> None:
         "mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) | the original's |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    original = f"{PAPER_MINUTES_PER_1E5[env_id]:.1f} min" if env_id in PAPER_MINUTES_PER_1E5 else "–"
     for algo, seeds in sorted(runs.items()):
         steps, mean, std = mean_curve(seeds, metric)
         axis.plot(steps, mean, label=f"{algo} ({len(seeds)} seeds)")
@@ -481,15 +480,22 @@ def report(env_id: str) -> None:
         paper_steps, paper_values = PAPER.get(env_id, (None, {}))
         base_algo = algo.split("-")[0]
         paper = f"{paper_values[base_algo]} at {paper_steps:.1e}" if base_algo in paper_values else "–"
+        # SPEC gives one runtime per env, for the paper's method: shown on HiTS's rows only.
+        known = base_algo == "hits" and env_id in PAPER_MINUTES_PER_1E5
+        original = f"{PAPER_MINUTES_PER_1E5[env_id]:.1f} min" if known else "–"
         table.append(
             f"| {algo} | {len(seeds)} | {learners} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
             f"| {recent} | {paper} | {per_1e5} min | {original} |"
         )
     commands = sorted(json.loads(path.read_text())["command"] for path in (RESULTS / env_id).glob("*_seed*.json"))
+    if env_id in PAPER_MINUTES_PER_1E5:
+        table += [
+            "",
+            "The original's wall-clock: the paper's runtime per seed on one Xeon 8360Y core (SPEC §4, given per env",
+            "without naming the algorithm; shown on the HiTS rows); here one core of this 2-core machine per run,",
+            "often beside other runs.",
+        ]
     table += [
-        "",
-        "The original's wall-clock: its HiTS runs on one Xeon 8360Y core (the paper's runtimes, SPEC §4); here one",
-        "core of this 2-core machine per run, often beside other runs.",
         "",
         "Produced by (each resumable; then `python benchmarks/reproduce.py report --env " + env_id + "`):",
         "",
