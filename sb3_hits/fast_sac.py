@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from functools import partial
 from typing import Any, Literal, cast
 
 import numpy as np
@@ -274,6 +275,30 @@ class FastSAC(SAC):
         critic_input = th.cat([features, actions], dim=1)
         return tuple(q_network(critic_input) for q_network in critic.q_networks)
 
+    def _update_path(self, replay_data: ReplayBufferSamples | DictReplayBufferSamples) -> tuple[Any, ...]:
+        """
+        One batch's network inputs and the calls that use them: features and the direct functions where the
+        networks allow (:meth:`_parameter_free_features`), else the observations and SB3's modules.
+
+        :return: inputs, next inputs, the actor's ``(inputs) -> (actions, log_prob)``, the critic's and the target
+            critic's ``(inputs, actions) -> Q-values``
+        """
+        if self._feature_keys is False:
+            return (
+                replay_data.observations,
+                replay_data.next_observations,
+                self.actor.action_log_prob,
+                self.critic,
+                self.critic_target,
+            )
+        return (
+            self._features(replay_data.observations),
+            self._features(replay_data.next_observations),
+            self._actor_sample,
+            partial(self._q_values, self.critic),
+            partial(self._q_values, self.critic_target),
+        )
+
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
@@ -339,16 +364,10 @@ class FastSAC(SAC):
         :param critic_trained: the critic optimizer's parameters, frozen while the actor loss backpropagates
         """
         discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
-        direct = self._feature_keys is not False
-        if direct:
-            features = self._features(replay_data.observations)
-            next_features = self._features(replay_data.next_observations)
+        inputs, next_inputs, sample, q_values, target_q_values = self._update_path(replay_data)
         if self.use_sde:
             self.actor.reset_noise()
-        if direct:
-            actions_pi, log_prob = self._actor_sample(features)
-        else:
-            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
+        actions_pi, log_prob = sample(inputs)
         log_prob = log_prob.reshape(-1, 1)
 
         if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
@@ -364,12 +383,8 @@ class FastSAC(SAC):
         losses["ent_coef"].append(ent_coef.reshape(()))
 
         with th.no_grad():
-            if direct:
-                next_actions, next_log_prob = self._actor_sample(next_features)
-                next_q_values = th.cat(self._q_values(self.critic_target, next_features, next_actions), dim=1)
-            else:
-                next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
-                next_q_values = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
+            next_actions, next_log_prob = sample(next_inputs)
+            next_q_values = th.cat(target_q_values(next_inputs, next_actions), dim=1)
             next_q_values, _ = th.min(next_q_values, dim=1, keepdim=True)
             next_q_values = next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
             target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
@@ -377,10 +392,7 @@ class FastSAC(SAC):
         squashes = self._critic_squashes
         matching = self.squashed_critic_loss == "matching"
         with matching_squash_gradient(squashes, enabled=matching):
-            if direct:
-                current_q_values = self._q_values(self.critic, features, replay_data.actions)
-            else:
-                current_q_values = self.critic(replay_data.observations, replay_data.actions)
+            current_q_values = q_values(inputs, replay_data.actions)
         if squashes and matching:
             # A soft target above 0 (an entropy bonus larger than the cost) is out of the squash's range: aim at 0,
             # where the pull fades as Q nears it, instead of a constant pull that would drag the shared weights.
@@ -399,10 +411,7 @@ class FastSAC(SAC):
         # backward skips the critics' weight gradients (the actor's are unchanged).
         for parameter in critic_trained:
             parameter.requires_grad_(False)
-        if direct:
-            q_values_pi = th.cat(self._q_values(self.critic, features, actions_pi), dim=1)
-        else:
-            q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
+        q_values_pi = th.cat(q_values(inputs, actions_pi), dim=1)
         min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
         actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
         losses["actor_loss"].append(actor_loss.detach())
