@@ -41,7 +41,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sb3_hits_envs.platforms import DT
+
 if TYPE_CHECKING:
+    import gymnasium as gym
+
     from sb3_hits import HiTS
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "Platforms-v1"
@@ -68,19 +72,19 @@ def uniform_subgoal(model: HiTS, rng: np.random.Generator) -> tuple[np.ndarray, 
 SOURCES = ("policy", "policy-deterministic-lower", "uniform")
 
 
-def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -> tuple[dict[str, bool], int, int]:
+def run_episode(
+    model: HiTS, env: gym.Env, source: str, seed: int, rng: np.random.Generator
+) -> tuple[dict[str, bool], int, int]:
     """
     One episode of 10 timed subgoals; the stages it reached and how many of its timed subgoals were missed.
 
     :param model: a trained HiTS model of Platforms-v1
+    :param env: a Platforms-v1 env (reset here; its reset rebuilds the physics, so episodes are independent)
     :param source: one of :data:`SOURCES`
     :param seed: env seed
     :param rng: draws the uniform subgoals
     :return: the stages reached, timed subgoals missed and timed subgoals whose time ran out
     """
-    import gymnasium as gym
-
-    env = gym.make("Platforms-v1")
     platforms = env.unwrapped
     observation, _ = env.reset(seed=seed)
     reached = dict.fromkeys(STAGES, False)
@@ -118,7 +122,7 @@ def run_episode(model: HiTS, source: str, seed: int, rng: np.random.Generator) -
             return reached, missed, timed_out
 
 
-ELEVATOR_PERIOD = 2 * np.pi / 3 * 60  # steps: ω = 3 rad/s at 60 steps/s
+ELEVATOR_PERIOD = 2 * np.pi / 3 / DT  # steps: the elevator moves at ω = 3 rad/s
 
 
 def boarding_window(waits: int = 130) -> list[tuple[int, int]]:
@@ -211,8 +215,10 @@ def main(argv: list[str] | None = None) -> None:
         th.manual_seed(args.seed)
         counts = dict.fromkeys(STAGES, 0)
         missed = timed_out = 0
+        env = gym.make("Platforms-v1")
         for episode in range(args.episodes):
-            reached, episode_missed, episode_timed_out = run_episode(model, source, args.seed * 100_000 + episode, rng)
+            seed = args.seed * 100_000 + episode
+            reached, episode_missed, episode_timed_out = run_episode(model, env, source, seed, rng)
             for name, hit in reached.items():
                 counts[name] += int(hit)
             missed, timed_out = missed + episode_missed, timed_out + episode_timed_out
