@@ -671,15 +671,28 @@ def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], 
     """
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(1, len(runs), figsize=(4 * len(runs), 3.2), sharey=True, squeeze=False)
-    for axis, (algo, seeds) in zip(axes[0], sorted(runs.items())):
+    # At most three panels a row, all on the same axes, so runs of different lengths compare at a glance.
+    n_columns = min(3, len(runs))
+    n_rows = -(-len(runs) // n_columns)
+    figure, axes = plt.subplots(
+        n_rows, n_columns, figsize=(4.4 * n_columns, 3.2 * n_rows), sharex=True, sharey=True, squeeze=False
+    )
+    for axis, (algo, seeds) in zip(axes.flat, sorted(runs.items())):
         for seed, rows in sorted(seeds.items()):
             axis.plot([row["steps"] for row in rows], [row[metric] for row in rows], label=f"seed {seed}", lw=1)
-        axis.set(title=algo, xlabel="env steps")
+        axis.set_title(algo)
         axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
         axis.grid(alpha=0.3)
         axis.legend(fontsize=7)
-    axes[0][0].set_ylabel(metric.replace("_", " "))
+    for axis in axes.flat[len(runs) :]:
+        axis.set_visible(False)
+    for axis in axes[:, 0]:
+        axis.set_ylabel(metric.replace("_", " "))
+    for column in range(n_columns):
+        # The lowest visible panel of each column carries the x label (hidden panels take their tick labels along).
+        visible = [axes[row, column] for row in range(n_rows) if axes[row, column].get_visible()]
+        visible[-1].set_xlabel("env steps")
+        visible[-1].xaxis.set_tick_params(labelbottom=True)
     figure.suptitle(f"{env_id}: individual seeds")
     figure.tight_layout()
     figure.savefig(RESULTS / env_id / "seeds.png", dpi=110)
