@@ -311,6 +311,7 @@ def run_seed(job: dict[str, Any]) -> str:
         model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"))
         # A model keeps its levels' squashed-critic loss only through its constructor's arguments: restore it.
         set_critic_losses(model, record.get("squashed_critic_loss"))
+        set_hindsight_sampling(model, record.get("hindsight_sampling"))
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
         settings = apply_overrides(load_settings(algo, env_id, job.get("hyperparams")), job.get("overrides", []))
@@ -318,7 +319,13 @@ def run_seed(job: dict[str, Any]) -> str:
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
             csv.writer(handle).writerow(CSV_FIELDS)
-        record = {**job, "command": command_of(job), "settings": settings, "squashed_critic_loss": critic_losses(model)}
+        record = {
+            **job,
+            "command": command_of(job),
+            "settings": settings,
+            "squashed_critic_loss": critic_losses(model),
+            "hindsight_sampling": hindsight_sampling(model),
+        }
         csv_path.with_suffix(".json").write_text(json.dumps(record, default=str) + "\n")
     while model.num_timesteps < job["steps"]:
         chunk = min(job["eval_every"], job["steps"] - model.num_timesteps)
@@ -359,6 +366,32 @@ def set_critic_losses(model: Any, losses: list[str | None] | None) -> None:
     for learner, loss in zip(learners, losses if losses is not None else ["mse"] * len(learners)):
         if loss is not None and hasattr(learner, "squashed_critic_loss"):
             learner.squashed_critic_loss = loss
+
+
+HINDSIGHT_OPTIONS = ("future_pairs", "fractional_time_left")
+
+
+def hindsight_sampling(model: Any) -> list[dict[str, bool]]:
+    """Per learner, how its replay buffer draws hindsight goals (the options of ``HierarchicalReplayBuffer``)."""
+    return [
+        {option: bool(getattr(learner.replay_buffer, option, False)) for option in HINDSIGHT_OPTIONS}
+        for learner in learners_of(model)
+    ]
+
+
+def set_hindsight_sampling(model: Any, sampling: list[dict[str, bool]] | None) -> None:
+    """
+    Give a resumed model's buffers the hindsight sampling their run started with (also when the buffers were lost).
+
+    :param model: the loaded model
+    :param sampling: from the run's record; ``None`` for runs recorded before the options existed, which sampled
+        with both off
+    """
+    learners = learners_of(model)
+    for learner, options in zip(learners, sampling if sampling is not None else [{}] * len(learners)):
+        for option in HINDSIGHT_OPTIONS:
+            if hasattr(learner.replay_buffer, option):
+                setattr(learner.replay_buffer, option, bool(options.get(option, False)))
 
 
 def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None:

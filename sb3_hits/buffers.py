@@ -52,6 +52,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
       ``n`` steps ahead relabels both the subgoal (the achieved subgoal ``n`` steps later) and the time left
       (``n``), so the relabeled transition is terminal and rewarded exactly when ``n == 1``.
     - ``future_offset=1`` takes hindsight goals only from strictly later transitions of the episode.
+    - ``future_pairs=True`` draws the relabeled (transition, hindsight goal) pairs uniformly among all such pairs
+      of an episode, as a buffer that stores about ``2k(n - i)/n`` hindsight copies of the ``i``-th of ``n``
+      transitions does (the original HiTS lower level); SB3 draws the transition uniformly and then one of its
+      future goals, which favours goals close to the episode's end.
+    - ``fractional_time_left=True`` (timed goals): a goal ``n`` steps ahead gets a time left of ``n - U(0, 1)``
+      instead of exactly ``n``, the values a real-valued Δt gives in the rollouts.
     - Transitions added with ``hindsight=False`` (testing penalties) are only ever replayed as they are.
     - ``hindsight_goal_filter`` restricts hindsight goals to achieved goals it accepts (Tennis2D: the ball's
       second bounce).
@@ -70,6 +76,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
     :param timed_goals: relabel time together with the goal (lower level of HiTS)
     :param delta_t_max: Δt_max, to normalize the relabeled time (required with ``timed_goals``)
     :param future_offset: 0 to include the transition's own next achieved goal (SB3), 1 for strictly later ones
+    :param future_pairs: draw (transition, future goal) pairs uniformly per episode (``"future"`` strategy only)
+    :param fractional_time_left: relabeled times left ``n - U(0, 1)`` instead of ``n`` (timed goals only)
     :param goal_reward_fn: ``(next_achieved_goal, desired_goal, actions, segment_steps) -> (rewards, terminals)``
         for relabeled goals (required without ``timed_goals``)
     :param subgoal_achieved_fn: ``(achieved_subgoal, subgoal) -> bool`` (required with ``timed_goals``)
@@ -93,6 +101,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         timed_goals: bool = False,
         delta_t_max: float | None = None,
         future_offset: int = 0,
+        future_pairs: bool = False,
+        fractional_time_left: bool = False,
         goal_reward_fn: GoalRewardFn | None = None,
         subgoal_achieved_fn: SubgoalAchievedFn | None = None,
         hindsight_goal_filter: GoalFilterFn | None = None,
@@ -125,11 +135,19 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
                 raise ValueError(f"Timed-goal relabeling needs a '{TIME_LEFT_KEY}' observation key.")
         if future_offset not in (0, 1):
             raise ValueError(f"`future_offset` must be 0 or 1, got {future_offset}.")
+        if future_pairs and goal_selection_strategy != GoalSelectionStrategy.FUTURE:
+            raise ValueError("`future_pairs` draws future goals: use it with the 'future' strategy.")
+        if future_pairs and hindsight_goal_filter is not None:
+            raise ValueError("`future_pairs` cannot be combined with a `hindsight_goal_filter`; set one of them.")
+        if fractional_time_left and not timed_goals:
+            raise ValueError("`fractional_time_left` relabels the time of timed goals: it needs `timed_goals=True`.")
         self.n_sampled_goal = n_sampled_goal
         self.her_ratio = 1 - (1.0 / (n_sampled_goal + 1))
         self.timed_goals = timed_goals
         self.delta_t_max = delta_t_max
         self.future_offset = future_offset
+        self.future_pairs = future_pairs
+        self.fractional_time_left = fractional_time_left
         self.goal_reward_fn = goal_reward_fn
         self.subgoal_achieved_fn = subgoal_achieved_fn
         self.hindsight_goal_filter = hindsight_goal_filter
@@ -151,6 +169,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         state["subgoal_achieved_fn"] = None
         state["hindsight_goal_filter"] = None
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # Buffers pickled before these options existed sampled as with both off: a resumed run keeps doing so.
+        state.setdefault("future_pairs", False)
+        state.setdefault("fractional_time_left", False)
+        super().__setstate__(state)
 
     @property
     def n_sampleable(self) -> int:
@@ -282,13 +306,13 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             raise RuntimeError("Unable to sample before the end of the first episode (or segment) of this level.")
         start = (self.pos + self._n_tail) if self.full else 0
         batch_indices = (start + np.random.randint(0, n_sampleable, size=batch_size)) % self.buffer_size
+        batch_indices, future_indices, relabel = self._sample_future_indices(batch_indices)
         observations = {key: value[batch_indices, 0].copy() for key, value in self.observations.items()}
         next_observations = {key: value[batch_indices, 0].copy() for key, value in self.next_observations.items()}
         actions = self.actions[batch_indices, 0]
         rewards = self.rewards[batch_indices, 0].copy()
         dones = self.dones[batch_indices, 0] * (1.0 - self.timeouts[batch_indices, 0])
 
-        future_indices, relabel = self._sample_future_indices(batch_indices)
         if relabel.any():
             relabeled = np.flatnonzero(relabel)
             self._relabel(
@@ -340,11 +364,13 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             for batch in range(n_batches)
         ]
 
-    def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Choose, for HER's share of the batch, the transition whose achieved goal becomes the new goal.
 
-        :return: buffer positions of the chosen transitions, and which batch entries get relabeled
+        :param batch_indices: buffer positions drawn uniformly
+        :return: the batch's buffer positions (with ``future_pairs``, relabeled entries may move to another
+            transition of the same episode), buffer positions of the goal transitions, and which entries get relabeled
         """
         episode_start = self.ep_start[batch_indices, 0]
         episode_length = self.ep_length[batch_indices, 0]
@@ -352,6 +378,13 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         wants_hindsight = (np.random.uniform(size=len(batch_indices)) < self.her_ratio) & self.hindsight[
             batch_indices, 0
         ]
+        if self.future_pairs:
+            transition, chosen, has_candidate = self._draw_future_pairs(index_in_episode, episode_length)
+            moved = (episode_start + transition) % self.buffer_size
+            # A pair whose transition may not be relabeled (a testing penalty) stays a real transition.
+            relabel = wants_hindsight & has_candidate & self.hindsight[moved, 0]
+            batch_indices = np.where(relabel, moved, batch_indices)
+            return batch_indices, (episode_start + chosen) % self.buffer_size, relabel
         if self.goal_selection_strategy == GoalSelectionStrategy.FUTURE:
             first_candidate = index_in_episode + self.future_offset
             has_candidate = first_candidate < episode_length
@@ -369,7 +402,34 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             chosen = np.floor(np.random.uniform(size=len(batch_indices)) * episode_length).astype(np.int64)
             has_candidate = np.ones(len(batch_indices), dtype=bool)
         future_indices = (episode_start + chosen) % self.buffer_size
-        return future_indices, wants_hindsight & has_candidate
+        return batch_indices, future_indices, wants_hindsight & has_candidate
+
+    def _draw_future_pairs(
+        self, index_in_episode: np.ndarray, episode_length: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Pairs (transition ``i``, goal transition ``j``), uniform over ``j >= i + future_offset`` within each episode.
+
+        Given a uniformly drawn transition, a second index of the same episode is drawn and the two are sorted,
+        so that every ordered pair arises from exactly two equally likely draws. With ``future_offset=0`` the
+        draw has ``n + 1`` outcomes, the extra one standing for the pair ``(i, i)``, which has only one ordering.
+
+        :param index_in_episode: the drawn transitions' indices within their episodes
+        :param episode_length: their episodes' lengths
+        :return: indices within the episode of the transition and of the goal, and which pairs exist
+        """
+        draw = np.random.uniform(size=len(index_in_episode))
+        if self.future_offset == 0:
+            other = np.floor(draw * (episode_length + 1)).astype(np.int64)
+            other = np.where(other == episode_length, index_in_episode, other)
+        else:
+            # Any other transition of the episode.
+            other = np.floor(draw * np.maximum(episode_length - 1, 1)).astype(np.int64)
+            other = other + (other >= index_in_episode)
+        transition = np.minimum(index_in_episode, other)
+        goal = np.maximum(index_in_episode, other)
+        has_candidate = (goal < episode_length) & (goal >= transition + self.future_offset)
+        return transition, goal, has_candidate
 
     def _redraw_filtered(
         self,
@@ -409,10 +469,14 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             assert self.subgoal_achieved_fn is not None and self.delta_t_max is not None
             # The new goal is due n steps after the transition's observation: n = 1 means at its next observation.
             steps_ahead = ((future_indices - buffer_indices) % self.buffer_size + 1).astype(np.float64)
-            observations[TIME_LEFT_KEY][batch_positions] = normalized_time_left(steps_ahead, self.delta_t_max)[:, None]
-            next_observations[TIME_LEFT_KEY][batch_positions] = normalized_time_left(
-                steps_ahead - 1.0, self.delta_t_max
-            )[:, None]
+            # A real-valued Δt leaves a time in (n - 1, n] at the observation n steps before it is due.
+            time_left = (
+                steps_ahead - np.random.uniform(size=len(steps_ahead)) if self.fractional_time_left else steps_ahead
+            )
+            time_feature = normalized_time_left(time_left, self.delta_t_max)[:, None]
+            next_time_feature = normalized_time_left(time_left - 1.0, self.delta_t_max)[:, None]
+            observations[TIME_LEFT_KEY][batch_positions] = time_feature
+            next_observations[TIME_LEFT_KEY][batch_positions] = next_time_feature
             due_now = steps_ahead == 1.0
             achieved = due_now & self.subgoal_achieved_fn(next_achieved, new_goals)
             rewards[batch_positions] = achieved.astype(np.float32)

@@ -32,7 +32,13 @@ from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
 SelfHierarchical = TypeVar("SelfHierarchical", bound="HierarchicalAlgorithm")
 
 # Keys of a level's kwargs that the hierarchy consumes instead of passing them to the learner.
-HIERARCHY_LEVEL_KEYS = ("gradient_steps", "learning_starts", "n_sampled_goal", "goal_selection_strategy")
+HIERARCHY_LEVEL_KEYS = (
+    "gradient_steps",
+    "learning_starts",
+    "n_sampled_goal",
+    "goal_selection_strategy",
+    "future_pairs",
+)
 
 DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
     "learning_rate": 3e-4,
@@ -110,8 +116,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param level_kwargs: per level (lowest first), keyword arguments of its learner (``learning_rate``,
         ``buffer_size``, ``batch_size``, ``tau``, ``gamma``, ``ent_coef``, ``target_entropy``, ``policy_kwargs``,
         ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
-        (env steps of uniform random actions without training), ``n_sampled_goal`` (HER's k) and
-        ``goal_selection_strategy``
+        (env steps of uniform random actions without training), ``n_sampled_goal`` (HER's k),
+        ``goal_selection_strategy`` and ``future_pairs`` (draw HER's (transition, future goal) pairs uniformly per
+        episode rather than a transition and then one of its goals; default True at HiTS's lower level)
     :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
     :param train_freq: train every ``train_freq`` env steps; ``None`` trains after every finished episode
     :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
@@ -248,11 +255,17 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """Build one level's SB3 learner with its hierarchical replay buffer."""
         learner_class = self.level_classes[level]
         kwargs, hierarchy = self._split_level_kwargs(level)
+        strategy = hierarchy.get("goal_selection_strategy", "future")
         buffer_kwargs = {
             "n_sampled_goal": hierarchy.get("n_sampled_goal", 3),
-            "goal_selection_strategy": hierarchy.get("goal_selection_strategy", "future"),
+            "goal_selection_strategy": strategy,
             **buffer_kwargs,
         }
+        if "future_pairs" in hierarchy:
+            buffer_kwargs["future_pairs"] = bool(hierarchy["future_pairs"])
+        elif str(getattr(strategy, "name", strategy)).lower() != "future":
+            # A level's default pair sampling needs future goals; with "final" or "episode" it does not apply.
+            buffer_kwargs.pop("future_pairs", None)
         policy_class = resolve_level_policy(learner_class, self.policy_class, negative_critic)
         spaces_env = DummyVecEnv([lambda: SpacesEnv(observation_space, action_space)])
         try:

@@ -242,6 +242,23 @@ def test_resumed_runs_keep_the_squashed_critic_loss_they_started_with() -> None:
     assert reproduce.critic_losses(sac) == [None]
 
 
+def test_resumed_runs_keep_the_hindsight_sampling_they_started_with() -> None:
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    hits = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50)
+    pairs_and_fractions = {"future_pairs": True, "fractional_time_left": True}
+    both_off = {"future_pairs": False, "fractional_time_left": False}
+    assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]
+    # Records from before the options (and buffers lost on a fresh machine): those runs sampled with both off.
+    reproduce.set_hindsight_sampling(hits, None)
+    assert reproduce.hindsight_sampling(hits) == [both_off, both_off]
+    reproduce.set_hindsight_sampling(hits, [pairs_and_fractions, both_off])
+    assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]
+
+
 @pytest.mark.parametrize(
     ("steps", "message"),
     [

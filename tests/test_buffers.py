@@ -270,3 +270,135 @@ def test_sample_batches_are_one_sample_split_in_order():
         for field in ("actions", "rewards", "dones"):
             assert getattr(batch, field).shape == (4, 1)
             np.testing.assert_array_equal(getattr(batch, field).numpy(), getattr(whole, field).numpy()[rows])
+
+
+def relabeled_pairs(samples, achieved, unrelabeled_goal):
+    """(transition index, goal's transition index) of each relabeled sample of a segment or episode."""
+    index = np.round(samples.actions.numpy()[:, 0] * 10).astype(int)
+    goals = samples.observations["desired_goal"].numpy()[:, 0]
+    relabeled = goals != np.float32(unrelabeled_goal)
+    goal_index = np.argmin(np.abs(achieved[None, :] - goals[relabeled, None]), axis=1)
+    return index[relabeled], goal_index
+
+
+def pair_shares(transitions, goals):
+    pairs, counts = np.unique(np.stack([transitions, goals], axis=1), axis=0, return_counts=True)
+    return {(int(i), int(j)): count / len(transitions) for (i, j), count in zip(pairs, counts)}
+
+
+@pytest.mark.parametrize("future_pairs", [True, False])
+def test_future_pairs_are_uniform_over_a_segments_pairs(future_pairs):
+    buffer = make_timed_buffer(n_sampled_goal=1_000_000, future_pairs=future_pairs)
+    achieved = np.array([0.1, 0.2, 0.3])
+    add_segment(buffer, achieved)
+    np.random.seed(6)
+    transitions, goals = relabeled_pairs(buffer.sample(60_000), achieved, 0.9)
+    shares = pair_shares(transitions, goals)
+    if future_pairs:
+        # The 6 pairs (i, j >= i) of a 3-step segment, 1/6 each (the original's explicit hindsight copies).
+        expected = {pair: 1 / 6 for pair in [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]}
+    else:
+        # SB3: the transition uniformly (1/3), then one of its 3 - i future goals.
+        expected = {(0, 0): 1 / 9, (0, 1): 1 / 9, (0, 2): 1 / 9, (1, 1): 1 / 6, (1, 2): 1 / 6, (2, 2): 1 / 3}
+    assert shares.keys() == expected.keys()
+    for pair, share in expected.items():
+        assert shares[pair] == pytest.approx(share, abs=0.01)
+
+
+def test_future_pairs_with_strictly_later_goals():
+    buffer = HierarchicalReplayBuffer(
+        100,
+        goal_space(),
+        spaces.Box(-1, 1, shape=(1,)),
+        n_sampled_goal=1_000_000,
+        future_offset=1,
+        future_pairs=True,
+        goal_reward_fn=goal_reward,
+    )
+    achieved = np.array([1.0, 2.0, 3.0, 4.0])
+    add_goal_episode(buffer, achieved)
+    add_goal_episode(buffer, np.array([9.0]))  # one transition: no later goal, never relabeled
+    np.random.seed(7)
+    samples = buffer.sample(60_000)
+    single = samples.next_observations["observation"].numpy()[:, 0] == 9.0
+    assert np.all(samples.observations["desired_goal"].numpy()[single, 0] == 5.0)
+    in_first = ~single
+    transitions, goals = relabeled_pairs(_subset(samples, in_first), achieved, 5.0)
+    shares = pair_shares(transitions, goals)
+    assert shares.keys() == {(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)}
+    for share in shares.values():
+        assert share == pytest.approx(1 / 6, abs=0.01)
+
+
+def _subset(samples, mask):
+    return type(samples)(
+        observations={key: value[mask] for key, value in samples.observations.items()},
+        actions=samples.actions[mask],
+        next_observations={key: value[mask] for key, value in samples.next_observations.items()},
+        dones=samples.dones[mask],
+        rewards=samples.rewards[mask],
+    )
+
+
+def test_future_pairs_keep_the_relabeled_values_of_the_moved_transition():
+    buffer = make_timed_buffer(n_sampled_goal=1_000_000, future_pairs=True)
+    achieved = np.array([0.1, 0.2, 0.3, 0.4])
+    add_segment(buffer, achieved, delta_t=4.0)
+    np.random.seed(8)
+    samples = buffer.sample(2_000)
+    transitions, goals = relabeled_pairs(samples, achieved, 0.9)
+    relabeled = samples.observations["desired_goal"].numpy()[:, 0] != np.float32(0.9)
+    # Observation, next observation and time all belong to the transition the pair moved to.
+    observed = samples.observations["observation"].numpy()[relabeled, 0]
+    reached = samples.next_observations["observation"].numpy()[relabeled, 0]
+    assert np.allclose(observed, np.concatenate([[0.0], achieved[:-1]])[transitions])
+    assert np.allclose(reached, achieved[transitions])
+    steps_ahead = goals - transitions + 1
+    assert np.allclose(samples.observations[TIME_LEFT_KEY].numpy()[relabeled, 0], 2 * steps_ahead / DELTA_T_MAX - 1)
+    assert np.array_equal(samples.dones.numpy()[relabeled, 0], (steps_ahead == 1).astype(np.float32))
+
+
+def test_fractional_time_left_spans_the_step_before_the_goal_is_due():
+    buffer = make_timed_buffer(n_sampled_goal=1_000_000, fractional_time_left=True)
+    achieved = np.array([0.1, 0.2, 0.3])
+    add_segment(buffer, achieved)
+    np.random.seed(9)
+    samples = buffer.sample(20_000)
+    transitions, goals = relabeled_pairs(samples, achieved, 0.9)
+    relabeled = samples.observations["desired_goal"].numpy()[:, 0] != np.float32(0.9)
+    steps_ahead = goals - transitions + 1
+    # Back from the feature 2t/Δt_max - 1: t in (n - 1, n] before the transition, one less after it.
+    time_left = (samples.observations[TIME_LEFT_KEY].numpy()[relabeled, 0] + 1) * DELTA_T_MAX / 2
+    next_time_left = (samples.next_observations[TIME_LEFT_KEY].numpy()[relabeled, 0] + 1) * DELTA_T_MAX / 2
+    assert np.all(time_left > steps_ahead - 1 - 1e-5) and np.all(time_left <= steps_ahead + 1e-5)
+    assert np.allclose(next_time_left, time_left - 1, atol=1e-5)
+    fraction = steps_ahead - time_left
+    assert fraction.mean() == pytest.approx(0.5, abs=0.02) and fraction.std() == pytest.approx(12**-0.5, abs=0.02)
+    # Reward and done still only when the goal is due at the next observation.
+    due = steps_ahead == 1
+    assert np.array_equal(samples.dones.numpy()[relabeled, 0], due.astype(np.float32))
+    assert np.all(samples.rewards.numpy()[relabeled, 0][~due] == 0.0)
+
+
+def test_buffers_pickled_before_pair_sampling_keep_sampling_as_they_did():
+    buffer = make_timed_buffer(future_pairs=True, fractional_time_left=True)
+    state = buffer.__getstate__()
+    del state["future_pairs"], state["fractional_time_left"]
+    restored = HierarchicalReplayBuffer.__new__(HierarchicalReplayBuffer)
+    restored.__setstate__(state)
+    assert restored.future_pairs is False and restored.fractional_time_left is False
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"timed_goals": True, "future_pairs": True, "goal_selection_strategy": "final"}, "'future' strategy"),
+        ({"future_pairs": True, "hindsight_goal_filter": lambda goals: goals[..., 0] > 0}, "hindsight_goal_filter"),
+        ({"fractional_time_left": True}, "timed_goals=True"),
+    ],
+)
+def test_pair_sampling_options_refuse_what_they_cannot_do(kwargs, message):
+    space = timed_space() if kwargs.get("timed_goals") else goal_space()
+    extra = {"delta_t_max": DELTA_T_MAX} if kwargs.get("timed_goals") else {}
+    with pytest.raises(ValueError, match=message):
+        HierarchicalReplayBuffer(100, space, spaces.Box(-1, 1, shape=(1,)), **extra, **kwargs)

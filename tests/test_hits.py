@@ -371,3 +371,17 @@ def test_load_applies_level_overrides(tmp_path):
     loaded = HiTS.load(tmp_path / "hits", env=make_gate_env(gate=False), high_kwargs=dict(learning_rate=0.0123))
     assert loaded.high.learning_rate == 0.0123
     assert loaded.low.learning_rate == model.low.learning_rate
+
+
+def test_lower_level_her_draws_pairs_with_fractional_times_by_default():
+    model = make_static_hits()
+    low, high = model.low.replay_buffer, model.high.replay_buffer
+    assert low.future_pairs and low.fractional_time_left
+    assert not high.future_pairs and not high.fractional_time_left
+    sb3_order = make_static_hits(low_kwargs=dict(future_pairs=False)).low.replay_buffer
+    assert not sb3_order.future_pairs and sb3_order.fractional_time_left
+    # Pairs need future goals: with "final" the default gives way instead of failing.
+    final = make_static_hits(low_kwargs=dict(goal_selection_strategy="final")).low.replay_buffer
+    assert not final.future_pairs
+    with pytest.raises(ValueError, match="'future' strategy"):
+        make_static_hits(low_kwargs=dict(goal_selection_strategy="final", future_pairs=True))
