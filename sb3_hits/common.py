@@ -38,6 +38,7 @@ HIERARCHY_LEVEL_KEYS = (
     "n_sampled_goal",
     "goal_selection_strategy",
     "future_pairs",
+    "fractional_time_left",
 )
 
 DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
@@ -118,7 +119,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
         (env steps of uniform random actions without training), ``n_sampled_goal`` (HER's k),
         ``goal_selection_strategy`` and ``future_pairs`` (draw HER's (transition, future goal) pairs uniformly per
-        episode rather than a transition and then one of its goals; default True at HiTS's lower level)
+        episode rather than a transition and then one of its goals; default False)
     :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
     :param train_freq: train every ``train_freq`` env steps; ``None`` trains after every finished episode
     :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
@@ -261,11 +262,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             "goal_selection_strategy": strategy,
             **buffer_kwargs,
         }
-        if "future_pairs" in hierarchy:
-            buffer_kwargs["future_pairs"] = bool(hierarchy["future_pairs"])
-        elif str(getattr(strategy, "name", strategy)).lower() != "future":
-            # A level's default pair sampling needs future goals; with "final" or "episode" it does not apply.
-            buffer_kwargs.pop("future_pairs", None)
+        for option in ("future_pairs", "fractional_time_left"):
+            if option in hierarchy:
+                buffer_kwargs[option] = bool(hierarchy[option])
         policy_class = resolve_level_policy(learner_class, self.policy_class, negative_critic)
         spaces_env = DummyVecEnv([lambda: SpacesEnv(observation_space, action_space)])
         try:

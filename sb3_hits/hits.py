@@ -80,9 +80,9 @@ class HiTS(HierarchicalAlgorithm):
     :param high_kwargs: keyword arguments of the higher level's learner, plus ``gradient_steps``,
         ``learning_starts``, ``n_sampled_goal``, ``goal_selection_strategy``, ``future_pairs`` (see
         :class:`HierarchicalAlgorithm`)
-    :param low_kwargs: the same for the lower level, whose HER draws (transition, hindsight timed goal) pairs
-        uniformly per segment by default (``future_pairs=False``: SB3's transition first) and relabels times as
-        fractional as the rollouts' ones
+    :param low_kwargs: the same for the lower level, plus ``fractional_time_left`` (relabeled times left
+        ``n - U(0, 1)``, as in the original; ``future_pairs=True`` and this together give the original's hindsight
+        distribution at this level, both off by default: see the README)
     :param learner_kwargs: keyword arguments shared by both levels
     :param high_reward: ``"released"``: ``(0 if the env goal is achieved at the segment's end else -1) − w·Δt/Δt_max``
         (the form the paper's numbers were produced with); ``"summed"``: the env rewards summed over the segment
@@ -239,15 +239,7 @@ class HiTS(HierarchicalAlgorithm):
             low_space,
             low_action_space,
             negative_critic=False,
-            # The original's hindsight distribution at this level: (transition, goal) pairs uniform per segment,
-            # relabeled times as fractional as the real ones.
-            buffer_kwargs={
-                "timed_goals": True,
-                "delta_t_max": self.delta_t_max,
-                "future_offset": 0,
-                "future_pairs": True,
-                "fractional_time_left": True,
-            },
+            buffer_kwargs={"timed_goals": True, "delta_t_max": self.delta_t_max, "future_offset": 0},
         )
         high_action_space = spaces.Box(-1.0, 1.0, shape=(spec.subgoal_dim + 1,), dtype=np.float32)
         self.level_1 = self._make_learner(

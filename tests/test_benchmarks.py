@@ -248,7 +248,13 @@ def test_resumed_runs_keep_the_hindsight_sampling_they_started_with() -> None:
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HiTS
 
-    hits = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50)
+    hits = HiTS(
+        "MultiInputPolicy",
+        gym.make("MomentumGate-v1"),
+        subgoal_budget=None,
+        delta_t_max=50,
+        low_kwargs=dict(future_pairs=True, fractional_time_left=True),
+    )
     pairs_and_fractions = {"future_pairs": True, "fractional_time_left": True}
     both_off = {"future_pairs": False, "fractional_time_left": False}
     assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]

@@ -373,15 +373,14 @@ def test_load_applies_level_overrides(tmp_path):
     assert loaded.low.learning_rate == model.low.learning_rate
 
 
-def test_lower_level_her_draws_pairs_with_fractional_times_by_default():
+def test_hindsight_sampling_options_reach_the_lower_levels_buffer():
     model = make_static_hits()
     low, high = model.low.replay_buffer, model.high.replay_buffer
-    assert low.future_pairs and low.fractional_time_left
+    assert not low.future_pairs and not low.fractional_time_left
     assert not high.future_pairs and not high.fractional_time_left
-    sb3_order = make_static_hits(low_kwargs=dict(future_pairs=False)).low.replay_buffer
-    assert not sb3_order.future_pairs and sb3_order.fractional_time_left
-    # Pairs need future goals: with "final" the default gives way instead of failing.
-    final = make_static_hits(low_kwargs=dict(goal_selection_strategy="final")).low.replay_buffer
-    assert not final.future_pairs
+    original = make_static_hits(low_kwargs=dict(future_pairs=True, fractional_time_left=True)).low.replay_buffer
+    assert original.future_pairs and original.fractional_time_left
     with pytest.raises(ValueError, match="'future' strategy"):
         make_static_hits(low_kwargs=dict(goal_selection_strategy="final", future_pairs=True))
+    with pytest.raises(ValueError, match="timed_goals=True"):
+        make_static_hits(high_kwargs=dict(fractional_time_left=True))

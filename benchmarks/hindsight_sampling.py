@@ -1,0 +1,115 @@
+"""
+How HiTS's lower-level HER draws its hindsight timed goals, compared on MomentumGate-v1 (the learning test's task).
+
+Two options of ``HierarchicalReplayBuffer``, set through ``low_kwargs``:
+
+- ``future_pairs``: (transition, goal) pairs uniform per segment, as the original's stored hindsight copies
+  (about ``2k(n - i)/n`` of the ``i``-th of ``n`` transitions), instead of SB3's transition first, then a goal;
+- ``fractional_time_left``: relabeled times left ``n - U(0, 1)``, as the original's, instead of whole steps.
+
+Each setting trains HiTS with MomentumGate's ``HITS_KWARGS`` for ``--steps`` env steps per seed and evaluates the
+deterministic hierarchy on 20 fixed episodes every 2,000 steps (as ``tests/test_learning.py`` does). Writes one
+JSON line per run to ``--output`` (appending, so settings can run in parallel processes) and, with ``--report``,
+the table ``benchmarks/results/MomentumGate-v1/hindsight_sampling.md`` from those lines.
+
+    python benchmarks/hindsight_sampling.py --settings sb3 pairs fractional both --seeds 0 1 2 3
+    python benchmarks/hindsight_sampling.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import pathlib
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "MomentumGate-v1"
+RUNS = RESULTS / "hindsight_sampling.jsonl"
+EVAL_EVERY = 2_000
+N_EVAL_EPISODES = 20
+SETTINGS = {
+    "sb3": {"future_pairs": False, "fractional_time_left": False},
+    "pairs": {"future_pairs": True, "fractional_time_left": False},
+    "fractional": {"future_pairs": False, "fractional_time_left": True},
+    "both": {"future_pairs": True, "fractional_time_left": True},
+}
+
+
+def run(setting: str, seed: int, steps: int) -> dict[str, object]:
+    """Train one seed with one setting; return its success curve."""
+    import gymnasium as gym
+    import torch as th
+
+    from sb3_hits import HiTS
+    from sb3_hits.evaluation import evaluate_hierarchy
+    from sb3_hits_envs.momentum_gate import HITS_KWARGS, MomentumGateEnv
+
+    th.set_num_threads(1)
+
+    def make_env() -> gym.Env:
+        return gym.wrappers.TimeLimit(MomentumGateEnv(), max_episode_steps=100)
+
+    kwargs = copy.deepcopy(HITS_KWARGS)
+    kwargs["low_kwargs"] = {**kwargs.get("low_kwargs", {}), **SETTINGS[setting]}
+    model = HiTS("MultiInputPolicy", make_env(), seed=seed, **kwargs)
+    curve = []
+    while model.num_timesteps < steps:
+        model.learn(EVAL_EVERY, reset_num_timesteps=False)
+        curve.append(evaluate_hierarchy(model, make_env(), N_EVAL_EPISODES, seed=10_000)["success_rate"])
+    return {"setting": setting, "seed": seed, "steps": steps, "curve": curve}
+
+
+def report() -> pathlib.Path:
+    """Write the markdown table of every recorded run."""
+    records = [json.loads(line) for line in RUNS.read_text().splitlines() if line.strip()]
+    commands = []
+    for setting in SETTINGS:
+        seeds = sorted(record["seed"] for record in records if record["setting"] == setting)
+        if seeds:
+            commands.append(
+                f"    python benchmarks/hindsight_sampling.py --settings {setting} --seeds {' '.join(map(str, seeds))}"
+            )
+    lines = [
+        "# MomentumGate-v1: HiTS with four ways of drawing the lower level's hindsight timed goals",
+        "",
+        "Deterministic success on 20 fixed episodes every 2,000 env steps (runs in `hindsight_sampling.jsonl`).",
+        "Produced by (one process per setting), then `python benchmarks/hindsight_sampling.py --report`:",
+        "",
+        *commands,
+        "",
+        "| setting | future_pairs | fractional_time_left | seed | success every 2k steps | best | seeds reaching 0.8 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for setting, options in SETTINGS.items():
+        runs = sorted((record for record in records if record["setting"] == setting), key=lambda r: r["seed"])
+        reaching = sum(max(record["curve"]) >= 0.8 for record in runs)
+        for record in runs:
+            curve = " ".join(f"{value:.2f}" for value in record["curve"])
+            lines.append(
+                f"| {setting} | {options['future_pairs']} | {options['fractional_time_left']} | {record['seed']} "
+                f"| {curve} | {max(record['curve']):.2f} | {reaching} of {len(runs)} |"
+            )
+    path = RESULTS / "hindsight_sampling.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--settings", nargs="+", choices=list(SETTINGS), default=[])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=16_000)
+    parser.add_argument("--report", action="store_true", help="write the table from the recorded runs")
+    args = parser.parse_args()
+    for setting in args.settings:
+        for seed in args.seeds:
+            record = run(setting, seed, args.steps)
+            print(json.dumps(record), flush=True)
+            with RUNS.open("a") as handle:
+                handle.write(json.dumps(record) + "\n")
+    if args.report:
+        print(f"wrote {report()}")
+
+
+if __name__ == "__main__":
+    main()
