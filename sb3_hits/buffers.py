@@ -140,7 +140,10 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         if future_pairs and hindsight_goal_filter is not None:
             raise ValueError("`future_pairs` cannot be combined with a `hindsight_goal_filter`; set one of them.")
         if fractional_time_left and not timed_goals:
-            raise ValueError("`fractional_time_left` relabels the time of timed goals: it needs `timed_goals=True`.")
+            raise ValueError(
+                "`fractional_time_left` relabels the time of timed goals, which only HiTS's lower level has: set it "
+                "in `low_kwargs` (this buffer has `timed_goals=False`)."
+            )
         self.n_sampled_goal = n_sampled_goal
         self.her_ratio = 1 - (1.0 / (n_sampled_goal + 1))
         self.timed_goals = timed_goals
@@ -375,16 +378,18 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         episode_start = self.ep_start[batch_indices, 0]
         episode_length = self.ep_length[batch_indices, 0]
         index_in_episode = (batch_indices - episode_start) % self.buffer_size
-        wants_hindsight = (np.random.uniform(size=len(batch_indices)) < self.her_ratio) & self.hindsight[
-            batch_indices, 0
-        ]
+        her_share = np.random.uniform(size=len(batch_indices)) < self.her_ratio
         if self.future_pairs:
+            if self.hindsight_goal_filter is not None:
+                raise ValueError("`future_pairs` cannot be combined with a `hindsight_goal_filter`; set one of them.")
             transition, chosen, has_candidate = self._draw_future_pairs(index_in_episode, episode_length)
             moved = (episode_start + transition) % self.buffer_size
-            # A pair whose transition may not be relabeled (a testing penalty) stays a real transition.
-            relabel = wants_hindsight & has_candidate & self.hindsight[moved, 0]
+            # Whether a pair is relabeled depends on its transition only (testing penalties never are), so the
+            # pairs of the eligible transitions stay uniform.
+            relabel = her_share & has_candidate & self.hindsight[moved, 0]
             batch_indices = np.where(relabel, moved, batch_indices)
             return batch_indices, (episode_start + chosen) % self.buffer_size, relabel
+        wants_hindsight = her_share & self.hindsight[batch_indices, 0]
         if self.goal_selection_strategy == GoalSelectionStrategy.FUTURE:
             first_candidate = index_in_episode + self.future_offset
             has_candidate = first_candidate < episode_length
@@ -411,7 +416,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         Pairs (transition ``i``, goal transition ``j``), uniform over ``j >= i + future_offset`` within each episode.
 
         Given a uniformly drawn transition, a second index of the same episode is drawn and the two are sorted,
-        so that every ordered pair arises from exactly two equally likely draws. With ``future_offset=0`` the
+        so that every pair ``i < j`` arises from exactly two equally likely draws. With ``future_offset=0`` the
         draw has ``n + 1`` outcomes, the extra one standing for the pair ``(i, i)``, which has only one ordering.
 
         :param index_in_episode: the drawn transitions' indices within their episodes

@@ -118,8 +118,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         ``buffer_size``, ``batch_size``, ``tau``, ``gamma``, ``ent_coef``, ``target_entropy``, ``policy_kwargs``,
         ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
         (env steps of uniform random actions without training), ``n_sampled_goal`` (HER's k),
-        ``goal_selection_strategy`` and ``future_pairs`` (draw HER's (transition, future goal) pairs uniformly per
-        episode rather than a transition and then one of its goals; default False)
+        ``goal_selection_strategy``, ``future_pairs`` (draw HER's (transition, future goal) pairs uniformly per
+        episode rather than a transition and then one of its goals; default False) and, for timed goals,
+        ``fractional_time_left`` (relabeled times left ``n - U(0, 1)``; default False)
     :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
     :param train_freq: train every ``train_freq`` env steps; ``None`` trains after every finished episode
     :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
@@ -256,10 +257,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """Build one level's SB3 learner with its hierarchical replay buffer."""
         learner_class = self.level_classes[level]
         kwargs, hierarchy = self._split_level_kwargs(level)
-        strategy = hierarchy.get("goal_selection_strategy", "future")
         buffer_kwargs = {
             "n_sampled_goal": hierarchy.get("n_sampled_goal", 3),
-            "goal_selection_strategy": strategy,
+            "goal_selection_strategy": hierarchy.get("goal_selection_strategy", "future"),
             **buffer_kwargs,
         }
         for option in ("future_pairs", "fractional_time_left"):
@@ -370,6 +370,11 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """(Re)attach the reward functions that buffers need for hindsight goals."""
         top_buffer = self.levels[-1].replay_buffer
         assert isinstance(top_buffer, HierarchicalReplayBuffer)
+        if self.hindsight_goal_filter is not None and top_buffer.future_pairs:
+            raise ValueError(
+                "The top level's `future_pairs` cannot be combined with the env's hindsight goal filter: drop "
+                "`future_pairs` from that level's kwargs."
+            )
         top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
 
     # ------------------------------------------------------------------ env

@@ -330,6 +330,27 @@ def test_future_pairs_with_strictly_later_goals():
         assert share == pytest.approx(1 / 6, abs=0.01)
 
 
+def test_future_pairs_of_transitions_that_may_be_relabeled_stay_uniform():
+    buffer = HierarchicalReplayBuffer(
+        100,
+        goal_space(),
+        spaces.Box(-1, 1, shape=(1,)),
+        n_sampled_goal=1_000_000,
+        future_pairs=True,
+        goal_reward_fn=goal_reward,
+    )
+    achieved = np.array([1.0, 2.0, 3.0])
+    add_goal_episode(buffer, achieved)
+    buffer.hindsight[2, 0] = False  # the last transition may not get a hindsight goal, but may serve as one
+    np.random.seed(10)
+    transitions, goals = relabeled_pairs(buffer.sample(60_000), achieved, 5.0)
+    shares = pair_shares(transitions, goals)
+    # The 5 pairs of the two eligible transitions, 1/5 each of the relabeled entries.
+    assert shares.keys() == {(0, 0), (0, 1), (0, 2), (1, 1), (1, 2)}
+    for share in shares.values():
+        assert share == pytest.approx(1 / 5, abs=0.01)
+
+
 def _subset(samples, mask):
     return type(samples)(
         observations={key: value[mask] for key, value in samples.observations.items()},
@@ -394,7 +415,7 @@ def test_buffers_pickled_before_pair_sampling_keep_sampling_as_they_did():
     [
         ({"timed_goals": True, "future_pairs": True, "goal_selection_strategy": "final"}, "'future' strategy"),
         ({"future_pairs": True, "hindsight_goal_filter": lambda goals: goals[..., 0] > 0}, "hindsight_goal_filter"),
-        ({"fractional_time_left": True}, "timed_goals=True"),
+        ({"fractional_time_left": True}, "timed_goals=False"),
     ],
 )
 def test_pair_sampling_options_refuse_what_they_cannot_do(kwargs, message):

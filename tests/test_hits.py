@@ -382,5 +382,7 @@ def test_hindsight_sampling_options_reach_the_lower_levels_buffer():
     assert original.future_pairs and original.fractional_time_left
     with pytest.raises(ValueError, match="'future' strategy"):
         make_static_hits(low_kwargs=dict(goal_selection_strategy="final", future_pairs=True))
-    with pytest.raises(ValueError, match="timed_goals=True"):
+    with pytest.raises(ValueError, match="only HiTS's lower level"):
         make_static_hits(high_kwargs=dict(fractional_time_left=True))
+    with pytest.raises(ValueError, match="hindsight goal filter"):
+        make_static_hits(hindsight_goal_filter=lambda goals: goals[..., 0] > 0, high_kwargs=dict(future_pairs=True))
