@@ -117,6 +117,12 @@ def goal_reward(achieved, goal, actions, steps):
     return np.where(success, 0.0, -1.0), success
 
 
+def make_goal_buffer(buffer_size: int = 100, **kwargs) -> HierarchicalReplayBuffer:
+    return HierarchicalReplayBuffer(
+        buffer_size, goal_space(), spaces.Box(-1, 1, shape=(1,)), goal_reward_fn=goal_reward, **kwargs
+    )
+
+
 def add_goal_episode(buffer, achieved, hindsight=True, goal=5.0):
     length = len(achieved)
     column = lambda values: np.asarray(values, dtype=np.float32).reshape(-1, 1)  # noqa: E731
@@ -141,14 +147,7 @@ def add_goal_episode(buffer, achieved, hindsight=True, goal=5.0):
 
 
 def test_goal_her_strictly_later_goals_and_recomputed_done():
-    buffer = HierarchicalReplayBuffer(
-        100,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_sampled_goal=1_000_000,
-        future_offset=1,
-        goal_reward_fn=goal_reward,
-    )
+    buffer = make_goal_buffer(n_sampled_goal=1_000_000, future_offset=1)
     achieved = np.array([1.0, 2.0, 3.0])
     add_goal_episode(buffer, achieved)
     np.random.seed(2)
@@ -167,14 +166,7 @@ def test_goal_her_strictly_later_goals_and_recomputed_done():
 
 
 def test_inclusive_future_rewards_own_goal_and_sets_done():
-    buffer = HierarchicalReplayBuffer(
-        100,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_sampled_goal=1_000_000,
-        future_offset=0,
-        goal_reward_fn=goal_reward,
-    )
+    buffer = make_goal_buffer(n_sampled_goal=1_000_000, future_offset=0)
     add_goal_episode(buffer, np.array([1.0, 2.0]))
     np.random.seed(3)
     samples = buffer.sample(200)
@@ -186,26 +178,14 @@ def test_inclusive_future_rewards_own_goal_and_sets_done():
 
 
 def test_transitions_without_hindsight_are_never_relabeled():
-    buffer = HierarchicalReplayBuffer(
-        100,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_sampled_goal=1_000_000,
-        goal_reward_fn=goal_reward,
-    )
+    buffer = make_goal_buffer(n_sampled_goal=1_000_000)
     add_goal_episode(buffer, np.array([1.0, 2.0, 3.0]), hindsight=False)
     samples = buffer.sample(100)
     assert np.all(samples.observations["desired_goal"].numpy() == 5.0)
 
 
 def test_overwritten_episodes_are_not_sampled():
-    buffer = HierarchicalReplayBuffer(
-        5,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_sampled_goal=1,
-        goal_reward_fn=goal_reward,
-    )
+    buffer = make_goal_buffer(buffer_size=5, n_sampled_goal=1)
     add_goal_episode(buffer, np.array([1.0, 1.0, 1.0]), goal=5.0)
     add_goal_episode(buffer, np.array([2.0, 2.0, 2.0]), goal=6.0)  # wraps: overwrites 1 transition of the first
     # Positions: [6, 5(old, cut), 5(old, cut), 6, 6]: the first episode's rest must not be sampled.
@@ -217,13 +197,7 @@ def test_overwritten_episodes_are_not_sampled():
 
 
 def test_sb3_style_add_caches_until_done():
-    buffer = HierarchicalReplayBuffer(
-        20,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_envs=2,
-        goal_reward_fn=goal_reward,
-    )
+    buffer = make_goal_buffer(buffer_size=20, n_envs=2)
     obs = {key: np.zeros((2, 1), dtype=np.float32) for key in ("observation", "achieved_goal", "desired_goal")}
     buffer.add(obs, obs, np.zeros((2, 1)), np.zeros(2), np.array([False, True]), [{}, {}])
     assert buffer.n_sampleable == 1  # env 1's episode is complete, env 0's is cached
@@ -232,14 +206,8 @@ def test_sb3_style_add_caches_until_done():
 
 
 def test_goal_filter_restricts_hindsight_goals():
-    buffer = HierarchicalReplayBuffer(
-        100,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_sampled_goal=1_000_000,
-        goal_reward_fn=goal_reward,
-        hindsight_goal_filter=lambda achieved: achieved[..., 0] >= 3.0,
-        future_offset=1,
+    buffer = make_goal_buffer(
+        n_sampled_goal=1_000_000, hindsight_goal_filter=lambda achieved: achieved[..., 0] >= 3.0, future_offset=1
     )
     add_goal_episode(buffer, np.array([1.0, 2.0, 3.0, 4.0]))
     np.random.seed(4)
@@ -306,15 +274,7 @@ def test_future_pairs_are_uniform_over_a_segments_pairs(future_pairs):
 
 
 def test_future_pairs_with_strictly_later_goals():
-    buffer = HierarchicalReplayBuffer(
-        100,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_sampled_goal=1_000_000,
-        future_offset=1,
-        future_pairs=True,
-        goal_reward_fn=goal_reward,
-    )
+    buffer = make_goal_buffer(n_sampled_goal=1_000_000, future_offset=1, future_pairs=True)
     achieved = np.array([1.0, 2.0, 3.0, 4.0])
     add_goal_episode(buffer, achieved)
     add_goal_episode(buffer, np.array([9.0]))  # one transition: no later goal, never relabeled
@@ -331,14 +291,7 @@ def test_future_pairs_with_strictly_later_goals():
 
 
 def test_future_pairs_of_transitions_that_may_be_relabeled_stay_uniform():
-    buffer = HierarchicalReplayBuffer(
-        100,
-        goal_space(),
-        spaces.Box(-1, 1, shape=(1,)),
-        n_sampled_goal=1_000_000,
-        future_pairs=True,
-        goal_reward_fn=goal_reward,
-    )
+    buffer = make_goal_buffer(n_sampled_goal=1_000_000, future_pairs=True)
     achieved = np.array([1.0, 2.0, 3.0])
     add_goal_episode(buffer, achieved)
     buffer.hindsight[2, 0] = False  # the last transition may not get a hindsight goal, but may serve as one
