@@ -73,6 +73,33 @@ def target_parts(learner: Any, samples: Any) -> dict[str, np.ndarray]:
     }
 
 
+# The original's actors clamp the pre-tanh mean to ±3 and σ to [1e-3, 6]; SB3's clamp only log σ, to [-20, 2].
+ORIGINAL_MEAN_LIMIT = 3.0
+ORIGINAL_LOG_STD_RANGE = (float(np.log(1e-3)), float(np.log(6.0)))
+
+
+def actor_extremes(learner: Any, n_samples: int) -> str:
+    """
+    One markdown row: how far a level's actor goes past the original's clamps on its own replay samples.
+
+    :param learner: one level's SAC
+    :param n_samples: replay samples to evaluate the actor on
+    """
+    import torch as th
+
+    samples = learner.replay_buffer.sample(n_samples, env=None)
+    with th.no_grad():
+        mean, log_std, _ = learner.actor.get_action_dist_params(samples.observations)
+    mean_size = mean.abs().numpy()
+    log_std = log_std.numpy()
+    low, high = ORIGINAL_LOG_STD_RANGE
+    outside = np.mean((log_std < low) | (log_std > high))
+    return (
+        f"| {np.percentile(mean_size, 99):.3g} | {np.mean(mean_size > ORIGINAL_MEAN_LIMIT):.2%} "
+        f"| {log_std.min():.3g} … {log_std.max():.3g} | {outside:.2%} |"
+    )
+
+
 def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
     """
     Markdown of :func:`target_parts` for the higher level of a saved run.
@@ -113,7 +140,14 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
         "",
         f"- targets above 0: {np.mean(targets > 0):.1%}; Q-values above -0.01: {np.mean(parts['Q(s, a)'] > -0.01):.1%}",
         f"- the policy's mean log-std per action dimension: {log_std}",
+        "",
+        "Each level's actor on its own replay samples, against the original's clamps (pre-tanh mean within ±3,",
+        "σ within [1e-3, 6], i.e. log σ within [−6.91, 1.79]; SB3 clamps log σ to [−20, 2] only):",
+        "",
+        "| level | 99% of pre-tanh mean size | share beyond ±3 | log σ range | share outside [−6.91, 1.79] |",
+        "|---|---|---|---|---|",
     ]
+    lines += [f"| {index} " + actor_extremes(level, n_samples) for index, level in enumerate(model.levels)]
     return "\n".join(lines) + "\n"
 
 
