@@ -303,3 +303,26 @@ def test_critic_inspection_splits_the_higher_levels_targets() -> None:
     # No entropy part and no bootstrap on terminal transitions.
     done = samples.dones.squeeze(1).numpy() > 0
     assert np.all(parts["entropy part -γ·α·log π"][done] == 0) and np.all(parts["bootstrap γ·min Q'"][done] == 0)
+
+
+def test_actor_extremes_measure_the_original_clamps() -> None:
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    model = HiTS("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=None, delta_t_max=50, seed=0)
+    model.learn(200)
+    actor = model.low.actor
+    with th.no_grad():
+        # Constant outputs: mean 4 (past the original's ±3) and log σ -8 (below log 1e-3 = -6.91).
+        actor.mu.weight.zero_()
+        actor.mu.bias.fill_(4.0)
+        actor.log_std.weight.zero_()
+        actor.log_std.bias.fill_(-8.0)
+    assert critic_saturation.actor_extremes(model.low, 32) == "| 4 | 100.00% | -8 … -8 | 100.00% |"
+    with th.no_grad():
+        actor.mu.bias.fill_(-2.5)
+        actor.log_std.bias.fill_(1.5)
+    assert critic_saturation.actor_extremes(model.low, 32) == "| 2.5 | 0.00% | 1.5 … 1.5 | 0.00% |"
