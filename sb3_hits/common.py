@@ -39,6 +39,7 @@ HIERARCHY_LEVEL_KEYS = (
     "goal_selection_strategy",
     "future_pairs",
     "fractional_time_left",
+    "uniform_warmup",
 )
 
 DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
@@ -117,7 +118,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param level_kwargs: per level (lowest first), keyword arguments of its learner (``learning_rate``,
         ``buffer_size``, ``batch_size``, ``tau``, ``gamma``, ``ent_coef``, ``target_entropy``, ``policy_kwargs``,
         ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
-        (env steps of uniform random actions without training), ``n_sampled_goal`` (HER's k),
+        (env steps without training), ``uniform_warmup`` (before ``learning_starts``, act uniformly at random as
+        SB3 does (default True) or with the untrained policy, as the original HiTS code), ``n_sampled_goal`` (HER's k),
         ``goal_selection_strategy``, ``future_pairs`` (draw HER's (transition, future goal) pairs uniformly per
         episode rather than a transition and then one of its goals; default False) and, for timed goals,
         ``fractional_time_left`` (relabeled times left ``n - U(0, 1)``; default False)
@@ -287,6 +289,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             ) from error
         learner._hierarchy_gradient_steps = float(hierarchy.get("gradient_steps", 1.0))  # type: ignore[attr-defined]
         learner._hierarchy_learning_starts = int(hierarchy.get("learning_starts", 0))  # type: ignore[attr-defined]
+        learner._hierarchy_uniform_warmup = bool(hierarchy.get("uniform_warmup", True))  # type: ignore[attr-defined]
         learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
         return learner
 
@@ -419,14 +422,17 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         :param level: the level
         :param observation: the level's batched Dict observation
         :param deterministic: per entry (or for all), whether to take the mean action
-        :param explore: training: uniform actions before ``learning_starts`` and for the random-action share
+        :param explore: training: uniform actions before ``learning_starts`` (unless the level's ``uniform_warmup``
+            is off) and for the random-action share
         :return: scaled actions
         """
         learner = self.levels[level]
         n_actions = len(next(iter(observation.values())))
         action_dim = get_action_dim(learner.action_space)
         deterministic_mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (n_actions,))
-        if explore and self.num_timesteps < learner._hierarchy_learning_starts:  # type: ignore[attr-defined]
+        warming_up = self.num_timesteps < learner._hierarchy_learning_starts  # type: ignore[attr-defined]
+        # Models saved before the option have no attribute: they warmed up uniformly.
+        if explore and warming_up and getattr(learner, "_hierarchy_uniform_warmup", True):
             return self._rng.uniform(-1.0, 1.0, size=(n_actions, action_dim)).astype(np.float32)
         actions = np.empty((n_actions, action_dim), dtype=np.float32)
         with th.no_grad():

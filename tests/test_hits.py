@@ -297,6 +297,35 @@ def test_learning_starts_shorter_than_an_episode_does_not_crash():
     assert model.low._n_updates > 0
 
 
+@pytest.mark.parametrize("uniform_warmup", [True, False])
+def test_warmup_actions_uniform_or_from_the_untrained_policy(uniform_warmup):
+    import torch as th
+
+    model = HiTS(
+        "MultiInputPolicy",
+        make_gate_env(),
+        subgoal_budget=2,
+        seed=0,
+        random_action_fraction=0.0,
+        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9, policy_kwargs=dict(net_arch=[8])),
+        low_kwargs=dict(uniform_warmup=uniform_warmup),
+    )
+    assert model.low._hierarchy_uniform_warmup is uniform_warmup
+    with th.no_grad():
+        # A policy that always pushes right: pre-tanh mean 3, σ = e^-12 (a sample is tanh(3) to 1e-5).
+        model.low.actor.mu.weight.zero_()
+        model.low.actor.mu.bias.fill_(3.0)
+        model.low.actor.log_std.weight.zero_()
+        model.low.actor.log_std.bias.fill_(-12.0)
+    space = model.low.observation_space
+    low_observation = {key: np.stack([space[key].sample() for _ in range(64)]) for key in space.spaces}
+    actions = model._level_actions(0, low_observation, deterministic=False, explore=True)
+    if uniform_warmup:
+        assert actions.min() < 0.0 < actions.max()  # uniform over [-1, 1]: 64 draws all near 0.995 cannot happen
+    else:
+        np.testing.assert_allclose(actions, np.tanh(3.0), atol=1e-4)
+
+
 # ---------------------------------------------------------------- bad input
 class NoComputeReward(GateEnv):
     compute_reward = None  # type: ignore[assignment]
