@@ -144,6 +144,10 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
                 "`fractional_time_left` relabels the time of timed goals, which only HiTS's lower level has: set it "
                 "in `low_kwargs` (this buffer has `timed_goals=False`)."
             )
+        if n_sampled_goal < 0:
+            raise ValueError(
+                f"n_sampled_goal (HER's k, hindsight goals per transition) must be 0 or more, got {n_sampled_goal}."
+            )
         self.n_sampled_goal = n_sampled_goal
         self.her_ratio = 1 - (1.0 / (n_sampled_goal + 1))
         self.timed_goals = timed_goals

@@ -42,6 +42,13 @@ HIERARCHY_LEVEL_KEYS = (
     "uniform_warmup",
 )
 
+# Learner arguments that only act inside SB3's own rollout loop, which a hierarchy never runs: refused, with why.
+ROLLOUT_LOOP_KEYS = {
+    "train_freq": "the hierarchy trains its levels itself: pass `train_freq` to the algorithm, not to a level",
+    "sde_sample_freq": "gSDE noise is resampled in SB3's rollout loop, which a hierarchy does not run",
+    "use_sde_at_warmup": "before `learning_starts` a level acts as its `uniform_warmup` says",
+}
+
 DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
     "learning_rate": 3e-4,
     "buffer_size": 1_000_000,
@@ -124,7 +131,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         episode rather than a transition and then one of its goals; default False) and, for timed goals,
         ``fractional_time_left`` (relabeled times left ``n - U(0, 1)``; default False)
     :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
-    :param train_freq: train every ``train_freq`` env steps; ``None`` trains after every finished episode
+    :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
+        trains after every finished episode
     :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
     :param testing_fraction: share of subgoals tested (the levels below act deterministically)
     :param random_action_fraction: share of actions drawn uniformly at every level during training
@@ -150,7 +158,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         level_classes: list[type[OffPolicyAlgorithm]] | None = None,
         level_kwargs: list[dict[str, Any] | None] | None = None,
         learner_kwargs: dict[str, Any] | None = None,
-        train_freq: int | None = None,
+        train_freq: int | tuple[int, str] | None = None,
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
         random_action_fraction: float = 0.05,
@@ -185,9 +193,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
                 f"{len(self.level_classes)} and {len(self.level_kwargs)}."
             )
         self.learner_kwargs = dict(learner_kwargs or {})
-        if train_freq is not None and train_freq < 1:
-            raise ValueError(f"train_freq must be a positive number of env steps or None, got {train_freq}.")
-        self.train_freq = train_freq
+        self.train_freq = self._check_train_freq(train_freq)
         for name, fraction in (
             ("testing_fraction", testing_fraction),
             ("random_action_fraction", random_action_fraction),
@@ -202,10 +208,16 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self.return_objective = False  # the env maximises a return instead of reaching a goal (Ball in cup)
         self._level_states: list[dict[str, Any]] | None = None
         self._rollout: Any = None
+        self._step_locals: dict[str, Any] = {}
         if self.env is not None:
             check_goal_observation_space(self.observation_space)
             if self.subgoal_spec is None:
                 self.subgoal_spec = SubgoalSpec.from_env(self.env)
+            if not isinstance(self.subgoal_spec, SubgoalSpec):
+                raise TypeError(
+                    f"subgoal_spec must be a SubgoalSpec (e.g. SubgoalSpec(space, thresholds, indices=[...])), got "
+                    f"{type(self.subgoal_spec).__name__}."
+                )
             self.subgoal_spec.check_observation_space(self.observation_space)
             if self.max_episode_steps is None:
                 self.max_episode_steps = episode_length_from_env(self.env)
@@ -241,8 +253,42 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         merged.update(self.level_kwargs[level])
         # SB3 writes into policy_kwargs: never hand it a dict shared with other levels or the defaults.
         merged = copy.deepcopy(merged)
+        for key, reason in ROLLOUT_LOOP_KEYS.items():
+            if key in merged:
+                raise ValueError(f"`{key}` cannot be set for level {level}: {reason}.")
         hierarchy = {key: merged.pop(key) for key in HIERARCHY_LEVEL_KEYS if key in merged}
+        gradient_steps = hierarchy.get("gradient_steps")
+        if gradient_steps == -1:
+            hierarchy["gradient_steps"] = 1.0  # SB3's -1: as many gradient steps as env steps
+        elif gradient_steps is not None and not gradient_steps >= 0:
+            raise ValueError(
+                f"gradient_steps of level {level} must be a number of gradient steps per env step (0 or more, "
+                f"may be fractional) or -1 (one per env step), got {gradient_steps}."
+            )
         return merged, hierarchy
+
+    @staticmethod
+    def _check_train_freq(train_freq: Any) -> int | None:
+        """``train_freq`` as env steps, or ``None`` for after every episode; SB3's tuple forms are understood."""
+        if isinstance(train_freq, tuple | list) and len(train_freq) == 2:
+            frequency, unit = train_freq
+            if unit == "episode" and frequency == 1:
+                return None
+            if unit == "step":
+                train_freq = frequency
+            else:
+                raise ValueError(
+                    f"train_freq={tuple(train_freq)!r}: a hierarchy trains every n env steps ((n, 'step') or n) or "
+                    "after every episode ((1, 'episode') or None)."
+                )
+        if train_freq is None:
+            return None
+        if isinstance(train_freq, bool) or not isinstance(train_freq, int | np.integer) or train_freq < 1:
+            raise ValueError(
+                f"train_freq must be a positive number of env steps, (n, 'step'), None or (1, 'episode') (after "
+                f"every episode), got {train_freq!r}."
+            )
+        return int(train_freq)
 
     def _default_level_kwargs(self, level: int) -> dict[str, Any]:
         """Per-level defaults of a subclass (e.g. the discount)."""
@@ -298,6 +344,17 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """The levels' learners, lowest first."""
         return [getattr(self, f"level_{level}") for level in range(self.n_levels)]
 
+    @property
+    def replay_buffer(self) -> list[HierarchicalReplayBuffer] | None:
+        """
+        The levels' replay buffers, lowest first (``None`` before the levels are built). SB3's callbacks look for
+        this attribute: ``CheckpointCallback(save_replay_buffer=True)`` then saves them all with
+        :meth:`save_replay_buffer`.
+        """
+        if not all(hasattr(self, f"level_{level}") for level in range(self.n_levels)):
+            return None
+        return [learner.replay_buffer for learner in self.levels]  # type: ignore[misc]
+
     def _restore_level_states(self) -> None:
         if self._level_states is None:
             return
@@ -321,6 +378,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             *super()._excluded_save_params(),
             *(f"level_{level}" for level in range(self.n_levels)),
             "_rollout",
+            "_step_locals",
             "_env_compute_reward",
         ]
 
@@ -551,7 +609,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             self.num_timesteps += self.env.num_envs
             steps_since_training += self.env.num_envs
             self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
-            callback.update_locals(locals())
+            callback.update_locals({**locals(), **self._step_locals})
             if not callback.on_step():
                 break
             train_now = steps_since_training >= self.train_freq if self.train_freq is not None else episodes_ended > 0
@@ -573,6 +631,31 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     def _rollout_step(self) -> int:
         """Advance every env by one step; return the number of episodes that ended."""
         raise NotImplementedError
+
+    def _record_step_locals(
+        self,
+        new_obs: dict[str, np.ndarray],
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        episode_ends: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """
+        Keep the last env step's variables under the names SB3's callbacks read from ``self.locals``.
+
+        :param new_obs: the observations after the step (after resets)
+        :param actions: the env actions taken
+        :param rewards: the env rewards
+        :param episode_ends: per env, whether its episode ended at this step (by the env or the subgoal budget)
+        :param infos: the env infos
+        """
+        self._step_locals = {
+            "new_obs": new_obs,
+            "actions": actions,
+            "rewards": rewards,
+            "dones": episode_ends,
+            "infos": infos,
+        }
 
     def _record_hierarchy_stats(self) -> None:
         """Log the hierarchy's metrics (subgoal achievement rate, mean Δt, testing-penalty rate)."""

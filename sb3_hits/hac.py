@@ -74,7 +74,8 @@ class HAC(HierarchicalAlgorithm):
         rewards summed over the top level's action minus ``subgoal_cost`` (paper Eq. 4, for envs that maximise a
         return such as Ball in cup; the top level then never reaches a goal and gets no hindsight goals)
     :param subgoal_cost: c of the ``"summed"`` top-level reward
-    :param train_freq: train every ``train_freq`` env steps; ``None`` after every finished episode
+    :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
+        after every finished episode
     :param max_episode_steps: T (default: from the env's registration)
     :param testing_fraction: share of tested subgoals
     :param random_action_fraction: share of uniform random actions at each level during training
@@ -103,7 +104,7 @@ class HAC(HierarchicalAlgorithm):
         testing_penalty: float | None = None,
         top_reward: Literal["goal", "summed"] = "goal",
         subgoal_cost: float = 1.0,
-        train_freq: int | None = None,
+        train_freq: int | tuple[int, str] | None = None,
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
         random_action_fraction: float = 0.05,
@@ -344,7 +345,9 @@ class HAC(HierarchicalAlgorithm):
         low_obs = self.level_observation(0, observation, rollout.goals[:, 0])
         deterministic = self._deterministic_mask(rollout, all_envs, 0)
         scaled = self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
-        new_obs, rewards, dones, infos = self.env.step(self._env_actions(scaled))
+        actions = self._env_actions(scaled)
+        new_obs, rewards, dones, infos = self.env.step(actions)
+        episode_ends = dones.copy()
         assert isinstance(new_obs, dict)
         next_obs = self._terminal_observations(new_obs, dones, infos)
         next_low_obs = self.level_observation(0, next_obs, rollout.goals[:, 0])
@@ -383,8 +386,10 @@ class HAC(HierarchicalAlgorithm):
                 rollout.needs_goal[env_index] = True
                 rollout.counts[env_index] = 0
                 rollout.testing[env_index] = False
+                episode_ends[env_index] = True
                 episodes_ended += 1
         self._last_obs = new_obs  # type: ignore[assignment]
+        self._record_step_locals(new_obs, actions, rewards, episode_ends, infos)
         return episodes_ended
 
     def _complete_actions(

@@ -94,7 +94,8 @@ class HiTS(HierarchicalAlgorithm):
     :param deterministic_testing: the lower level acts deterministically while a subgoal is tested (the paper);
         ``False`` reproduces the released code, where it stayed stochastic
     :param squash_high_critic: squash the higher level's critic to (-∞, 0) (rewards are ≤ 0)
-    :param train_freq: train every ``train_freq`` env steps; ``None`` after every finished episode
+    :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
+        after every finished episode
     :param max_episode_steps: T (default: from the env's registration)
     :param testing_fraction: share of tested timed subgoals
     :param random_action_fraction: share of uniform random actions at each level during training
@@ -129,7 +130,7 @@ class HiTS(HierarchicalAlgorithm):
         testing_penalty: float | None = None,
         deterministic_testing: bool = True,
         squash_high_critic: bool = True,
-        train_freq: int | None = None,
+        train_freq: int | tuple[int, str] | None = None,
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
         random_action_fraction: float = 0.05,
@@ -371,9 +372,11 @@ class HiTS(HierarchicalAlgorithm):
         )
         deterministic = rollout.testing & self.deterministic_testing
         scaled_actions = self._level_actions(0, low_observation, deterministic=deterministic, explore=True)
-        new_obs, rewards, dones, infos = self.env.step(self._env_actions(scaled_actions))
+        actions = self._env_actions(scaled_actions)
+        new_obs, rewards, dones, infos = self.env.step(actions)
         assert isinstance(new_obs, dict)
         next_obs = self._terminal_observations(new_obs, dones, infos)
+        episode_ends = dones.copy()
 
         time_left_next = rollout.time_left - 1.0
         next_low_observation = timed_goal_observation(
@@ -423,8 +426,10 @@ class HiTS(HierarchicalAlgorithm):
                 self._finish_episode(state, truncated=not terminated[env_index])
                 rollout.envs[env_index] = _EnvState()
                 rollout.time_left[env_index] = 0.0
+                episode_ends[env_index] = True
                 episodes_ended += 1
         self._last_obs = new_obs  # type: ignore[assignment]
+        self._record_step_locals(new_obs, actions, rewards, episode_ends, infos)
         return episodes_ended
 
     def _finish_segment(

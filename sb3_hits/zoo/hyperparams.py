@@ -21,7 +21,7 @@ import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_hits.common import HIERARCHY_LEVEL_KEYS
+from sb3_hits.common import HIERARCHY_LEVEL_KEYS, ROLLOUT_LOOP_KEYS
 from sb3_hits.fast_sac import FastSAC
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
@@ -58,6 +58,7 @@ COMMAND_LINE_KEYS = {
 _SET_BY_HIERARCHY = frozenset(
     {"self", "policy", "env", "replay_buffer_class", "replay_buffer_kwargs", "seed", "device", "verbose"}
     | {"tensorboard_log", "_init_setup_model"}
+    | set(ROLLOUT_LOOP_KEYS)
 )
 
 
