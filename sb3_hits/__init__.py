@@ -6,14 +6,16 @@ from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 from sb3_hits.policies import LogSigmoidCriticMixin, negative_critic_policy
 from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits.wrappers import TimedGoalWrapper
+from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd, TimedGoalWrapper
 
 __all__ = [
     "HAC",
     "ConcatExtractor",
+    "EpisodeEndRule",
     "FastSAC",
     "HiTS",
     "HierarchicalReplayBuffer",
+    "HierarchyEpisodeEnd",
     "LogSigmoidCriticMixin",
     "SubgoalSpec",
     "TimedGoalWrapper",

@@ -7,6 +7,7 @@ import inspect
 import io
 import pathlib
 import time
+import warnings
 from collections import deque
 from collections.abc import Iterable
 from typing import Any, ClassVar, TypeVar
@@ -16,6 +17,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.preprocessing import get_action_dim
@@ -28,6 +30,7 @@ from sb3_hits.buffers import GoalFilterFn, HierarchicalReplayBuffer
 from sb3_hits.fast_sac import FastSAC
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
+from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd
 
 SelfHierarchical = TypeVar("SelfHierarchical", bound="HierarchicalAlgorithm")
 
@@ -172,7 +175,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     ) -> None:
         super().__init__(
             policy,  # type: ignore[arg-type]
-            env,
+            with_episode_end(env),
             learning_rate=3e-4,  # each level has its own; see level_kwargs
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -209,6 +212,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self._level_states: list[dict[str, Any]] | None = None
         self._rollout: Any = None
         self._step_locals: dict[str, Any] = {}
+        self._episode_end_wrapped = np.zeros(0, dtype=bool)
+        self._warned_direct_reset = False
         if self.env is not None:
             check_goal_observation_space(self.observation_space)
             if self.subgoal_spec is None:
@@ -379,6 +384,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             *(f"level_{level}" for level in range(self.n_levels)),
             "_rollout",
             "_step_locals",
+            "_episode_end_wrapped",
+            "_warned_direct_reset",
             "_env_compute_reward",
         ]
 
@@ -440,7 +447,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     # ------------------------------------------------------------------ env
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        super().set_env(env, force_reset=force_reset)
+        super().set_env(with_episode_end(env), force_reset=force_reset)  # type: ignore[arg-type]
         assert self.env is not None
         self._check_compute_reward(self.env)
         self._rollout = None
@@ -599,6 +606,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         if reset_num_timesteps or self._rollout is None:
             self._rollout = self._new_rollout()
         self._set_level_loggers()
+        assert self.env is not None
+        self._episode_end_wrapped = np.asarray(self.env.env_is_wrapped(HierarchyEpisodeEnd), dtype=bool)
         callback.on_training_start(locals(), globals())
         assert self.env is not None
         steps_since_training = 0
@@ -698,12 +707,47 @@ class HierarchicalAlgorithm(BaseAlgorithm):
                     next_obs[key][env_index] = terminal[key]
         return next_obs
 
+    def _request_episode_end(self, env_index: int, rule: EpisodeEndRule | None = None) -> None:
+        """
+        Ask env ``env_index`` to truncate its next step (if ``rule`` holds), so that the wrappers around it see the
+        episode end; envs without :class:`HierarchyEpisodeEnd` are reset directly instead (:meth:`_reset_env`).
+
+        :param env_index: the env
+        :param rule: the condition on the step's observation (``None``: always)
+        """
+        assert self.env is not None
+        if env_index < len(self._episode_end_wrapped) and self._episode_end_wrapped[env_index]:
+            self.env.env_method("request_episode_end", rule, indices=[env_index])
+
     def _reset_env(self, env_index: int) -> dict[str, np.ndarray]:
         """Reset one env of the VecEnv (the hierarchy ended its episode, e.g. for the subgoal budget)."""
         assert self.env is not None
+        if not self._warned_direct_reset:
+            self._warned_direct_reset = True
+            warnings.warn(
+                f"{type(self).__name__} ended an episode of env {env_index} (its subgoal budget) by resetting the env "
+                "itself: wrappers around the env (Monitor's episode rows, VecNormalize, VecMonitor) do not see that "
+                "episode end. Wrap each env in sb3_hits.HierarchyEpisodeEnd inside Monitor, e.g. "
+                "make_vec_env(lambda: HierarchyEpisodeEnd(gym.make(env_id)), ...), or pass the env id.",
+                stacklevel=2,
+            )
         result = self.env.env_method("reset", indices=[env_index])[0]
         observation = result[0] if isinstance(result, tuple) else result
         return {key: np.asarray(value) for key, value in observation.items()}
+
+
+def with_episode_end(env: GymEnv | str | None) -> GymEnv | None:
+    """
+    An env id or a single env wrapped in :class:`HierarchyEpisodeEnd` (before SB3 adds its Monitor, so that the
+    Monitor sees the budget's episode ends); VecEnvs are returned as given.
+
+    :param env: the env, its id, or ``None``
+    """
+    if isinstance(env, str):
+        env = gym.make(env)
+    if isinstance(env, gym.Env) and not is_wrapped(env, HierarchyEpisodeEnd):
+        env = HierarchyEpisodeEnd(env)
+    return env
 
 
 class RolloutStats:

@@ -16,6 +16,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 from sb3_hits.buffers import HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
 from sb3_hits.subgoals import SubgoalSpec
+from sb3_hits.wrappers import EpisodeEndRule
 
 
 @dataclass
@@ -346,6 +347,7 @@ class HAC(HierarchicalAlgorithm):
         deterministic = self._deterministic_mask(rollout, all_envs, 0)
         scaled = self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
         actions = self._env_actions(scaled)
+        self._request_budget_episode_ends(rollout)
         new_obs, rewards, dones, infos = self.env.step(actions)
         episode_ends = dones.copy()
         assert isinstance(new_obs, dict)
@@ -391,6 +393,20 @@ class HAC(HierarchicalAlgorithm):
         self._last_obs = new_obs  # type: ignore[assignment]
         self._record_step_locals(new_obs, actions, rewards, episode_ends, infos)
         return episodes_ended
+
+    def _request_budget_episode_ends(self, rollout: _HACRollout) -> None:
+        """
+        Where the top level's last budgeted action is under way, ask the env to end the episode at this step if
+        the step completes it, i.e. if every level below completes its action (see :class:`EpisodeEndRule`).
+        """
+        if self.subgoal_budget is None:
+            return
+        top = self.n_levels - 1
+        for env_index in np.flatnonzero(rollout.counts[:, top] + 1 >= self.subgoal_budget):
+            counts = rollout.counts[env_index]
+            exhausted = tuple(bool(counts[level] + 1 >= self._horizon(level)) for level in range(top))
+            rule = EpisodeEndRule(self.subgoal_spec, rollout.goals[env_index].copy(), exhausted)
+            self._request_episode_end(int(env_index), rule)
 
     def _complete_actions(
         self,

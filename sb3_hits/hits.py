@@ -373,6 +373,11 @@ class HiTS(HierarchicalAlgorithm):
         deterministic = rollout.testing & self.deterministic_testing
         scaled_actions = self._level_actions(0, low_observation, deterministic=deterministic, explore=True)
         actions = self._env_actions(scaled_actions)
+        if self.subgoal_budget is not None:
+            # The last subgoal's time runs out at this step: the episode ends, as a truncation the env reports.
+            for last_step_index in map(int, np.flatnonzero(rollout.time_left - 1.0 <= 0.0)):
+                if rollout.envs[last_step_index].subgoals_used >= self.subgoal_budget:
+                    self._request_episode_end(last_step_index)
         new_obs, rewards, dones, infos = self.env.step(actions)
         assert isinstance(new_obs, dict)
         next_obs = self._terminal_observations(new_obs, dones, infos)

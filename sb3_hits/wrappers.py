@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -73,6 +74,75 @@ def timed_goal_observation(
 def segment_steps(delta_t: float) -> int:
     """Env steps the lower level stays in control for a timed subgoal: ``max(1, ⌈Δt⌉)``."""
     return max(1, math.ceil(delta_t))
+
+
+# Info key of a step whose truncation a hierarchy asked for (the subgoal budget ended the episode).
+HIERARCHY_TRUNCATED_KEY = "hierarchy_truncated"
+
+
+@dataclass
+class EpisodeEndRule:
+    """
+    When a hierarchy's next env step ends its episode, as a condition on that step's observation.
+
+    Without ``goals`` the step ends it unconditionally (HiTS: the last subgoal's time is up). HAC's top level ends
+    the episode when its last budgeted action completes, i.e. when every level below completes its action: level
+    ``l`` does if it has used its attempts (``exhausted[l]``) or the goal of a level ``k >= l`` (``goals[k]``) holds.
+
+    :param spec: the subgoal spec that says whether a goal holds
+    :param goals: the current goals of the levels below the top, lowest first, shape ``(levels, subgoal_dim)``
+    :param exhausted: per level below the top, whether this step uses its last attempt under its goal
+    """
+
+    spec: SubgoalSpec | None = None
+    goals: np.ndarray | None = None
+    exhausted: tuple[bool, ...] = ()
+
+    def holds(self, observation: dict[str, np.ndarray]) -> bool:
+        """Whether the episode ends after a step that led to ``observation``."""
+        if self.goals is None or self.spec is None:
+            return True
+        achieved = self.spec.is_achieved(self.spec.achieved_subgoal(np.asarray(observation["observation"])), self.goals)
+        return all(used or bool(np.any(achieved[level:])) for level, used in enumerate(self.exhausted))
+
+
+class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """
+    Lets a hierarchy end an episode (its subgoal budget is used up) as a truncation of the env's own step.
+
+    Without it, HiTS and HAC reset the env themselves, which the wrappers around it do not see: a ``Monitor``
+    writes no row for that episode and a ``VecNormalize`` hands over the reset observation unnormalised. Put it
+    inside ``Monitor``; the envs of ``sb3_hits_envs`` and envs the algorithms build from an id have it already.
+    Before a step that may end the episode the hierarchy calls :meth:`request_episode_end` (through the VecEnv's
+    ``env_method``); if the rule holds, the step returns ``truncated=True`` with ``info["hierarchy_truncated"]``.
+
+    :param env: the env
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        self._rule: EpisodeEndRule | None = None
+
+    def request_episode_end(self, rule: EpisodeEndRule | None = None) -> None:
+        """
+        End the episode at the next step (if ``rule`` holds for its observation; always without a rule).
+
+        :param rule: the condition, e.g. HAC's
+        """
+        self._rule = rule if rule is not None else EpisodeEndRule()
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        rule, self._rule = self._rule, None
+        if rule is not None and not (terminated or truncated) and rule.holds(observation):
+            truncated = True
+            info = {**info, HIERARCHY_TRUNCATED_KEY: True}
+        return observation, reward, terminated, truncated, info
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self._rule = None
+        return self.env.reset(**kwargs)
 
 
 class TimedGoalWrapper(gym.Wrapper):

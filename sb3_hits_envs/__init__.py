@@ -20,7 +20,7 @@ id                     entry point                                  T
 while it is open) on which HiTS learns in minutes, used by the quick start and the learning tests.
 """
 
-from gymnasium.envs.registration import register, registry
+from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from sb3_hits_envs.base import SubgoalRenderMixin
 
@@ -39,6 +39,7 @@ _ENVS = {
 }
 
 ENV_IDS = tuple(_ENVS)
+_EPISODE_END = WrapperSpec("HierarchyEpisodeEnd", "sb3_hits.wrappers:HierarchyEpisodeEnd", {})
 
 for _env_id, (_entry_point, _max_episode_steps) in _ENVS.items():
     if _env_id not in registry:
@@ -46,4 +47,6 @@ for _env_id, (_entry_point, _max_episode_steps) in _ENVS.items():
             id=_env_id,
             entry_point=f"sb3_hits_envs.{_entry_point}",
             max_episode_steps=_max_episode_steps,
+            # Lets HiTS and HAC end an episode at the subgoal budget as a truncation Monitor and VecNormalize see.
+            additional_wrappers=(_EPISODE_END,),
         )

@@ -2,9 +2,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from dynamic_goal_env import make_gate_env
+from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 
-from sb3_hits import TimedGoalWrapper
+from sb3_hits import SubgoalSpec, TimedGoalWrapper
 from sb3_hits.buffers import TIME_LEFT_KEY
 
 
@@ -45,3 +46,87 @@ def test_wrapper_rejects_bad_input():
     env = TimedGoalWrapper(make_gate_env(), delta_t_max=5.0)
     with pytest.raises(ValueError, match="delta_t must lie"):
         env.reset(options={"subgoal": [0.0], "delta_t": 7.0})
+
+
+# ---------------------------------------------------------------- episode ends the wrappers around the env see
+def test_episode_end_rule_per_level():
+    from sb3_hits import EpisodeEndRule
+
+    spec = SubgoalSpec(spaces.Box(-1.0, 1.0, shape=(1,)), thresholds=[0.1], indices=[0])
+    goals = np.array([[0.5], [0.9]], dtype=np.float32)
+
+    def holds(x, exhausted):
+        return EpisodeEndRule(spec, goals, exhausted).holds({"observation": np.array([x], dtype=np.float32)})
+
+    # Level 0 completes on its own goal (0.5) or a higher one; level 1 only on its goal (0.9) or its last attempt.
+    assert not holds(0.5, (False, False))
+    assert holds(0.9, (False, False))
+    assert not holds(0.0, (True, False))
+    assert holds(0.5, (False, True))
+    assert holds(0.0, (True, True))
+    assert EpisodeEndRule().holds({"observation": np.zeros(1)})  # no goals: always
+
+
+def test_hierarchy_episode_end_truncates_only_the_requested_step():
+    from sb3_hits import HierarchyEpisodeEnd
+
+    env = HierarchyEpisodeEnd(make_gate_env())
+    env.reset(seed=0)
+    env.request_episode_end()
+    _, _, terminated, truncated, info = env.step(np.zeros(1, dtype=np.float32))
+    assert (terminated, truncated, info.get("hierarchy_truncated")) == (False, True, True)
+    env.reset(seed=0)
+    _, _, _, truncated, info = env.step(np.zeros(1, dtype=np.float32))
+    assert not truncated and "hierarchy_truncated" not in info
+    env.request_episode_end()
+    env.reset(seed=0)  # a reset drops a pending request
+    assert not env.step(np.zeros(1, dtype=np.float32))[3]
+
+
+def budget_model(algo, env):
+    from sb3_hits import HAC, HiTS
+
+    small = dict(buffer_size=1000, batch_size=16, policy_kwargs=dict(net_arch=[8]))
+    if algo == "hits":
+        return HiTS("MultiInputPolicy", env, subgoal_budget=2, delta_t_max=5, seed=0, learner_kwargs=small)
+    return HAC("MultiInputPolicy", env, subgoal_budget=2, max_actions=3, seed=0, learner_kwargs=small)
+
+
+def monitor_lengths(folder):
+    """Episode lengths in a folder's Monitor files (a json line, then a CSV with header ``r,l,t``)."""
+    import csv
+
+    lengths = []
+    for path in sorted(folder.glob("*.monitor.csv")):
+        rows = list(csv.DictReader(path.read_text().splitlines()[1:]))
+        lengths += [int(row["l"]) for row in rows]
+    return lengths
+
+
+@pytest.mark.parametrize("algo", ["hits", "hac"])
+def test_monitor_records_every_budget_ended_episode(algo, tmp_path):
+    import warnings
+
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_hits import HierarchyEpisodeEnd
+
+    env = make_vec_env(lambda: HierarchyEpisodeEnd(make_gate_env()), n_envs=2, monitor_dir=str(tmp_path))
+    model = budget_model(algo, env)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # the hierarchy never resets an env itself
+        model.learn(300)
+    lengths = monitor_lengths(tmp_path)
+    assert len(lengths) == model._episode_num > 0
+    assert max(lengths) < 40  # every episode ended by the budget, before the env's time limit
+
+
+@pytest.mark.parametrize("algo", ["hits", "hac"])
+def test_unwrapped_envs_are_reset_directly_with_a_warning(algo, tmp_path):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env = make_vec_env(make_gate_env, n_envs=2, monitor_dir=str(tmp_path))
+    model = budget_model(algo, env)
+    with pytest.warns(UserWarning, match="HierarchyEpisodeEnd inside Monitor"):
+        model.learn(300)
+    assert len(monitor_lengths(tmp_path)) < model._episode_num
