@@ -405,7 +405,8 @@ class HAC(HierarchicalAlgorithm):
         for env_index in np.flatnonzero(rollout.counts[:, top] + 1 >= self.subgoal_budget):
             counts = rollout.counts[env_index]
             exhausted = tuple(bool(counts[level] + 1 >= self._horizon(level)) for level in range(top))
-            rule = EpisodeEndRule(self.subgoal_spec, rollout.goals[env_index].copy(), exhausted)
+            env_goal = self.top_reward == "goal"
+            rule = EpisodeEndRule(self.subgoal_spec, rollout.goals[env_index].copy(), exhausted, env_goal)
             self._request_episode_end(int(env_index), rule)
 
     def _complete_actions(

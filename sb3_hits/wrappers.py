@@ -92,18 +92,29 @@ class EpisodeEndRule:
     :param spec: the subgoal spec that says whether a goal holds
     :param goals: the current goals of the levels below the top, lowest first, shape ``(levels, subgoal_dim)``
     :param exhausted: per level below the top, whether this step uses its last attempt under its goal
+    :param env_goal: the env goal reached (``compute_reward`` 0) completes every level's action too
     """
 
     spec: SubgoalSpec | None = None
     goals: np.ndarray | None = None
     exhausted: tuple[bool, ...] = ()
+    env_goal: bool = False
 
-    def holds(self, observation: dict[str, np.ndarray]) -> bool:
-        """Whether the episode ends after a step that led to ``observation``."""
+    def holds(self, observation: dict[str, np.ndarray], compute_reward: Callable[..., Any] | None = None) -> bool:
+        """
+        Whether the episode ends after a step that led to ``observation``.
+
+        :param observation: the step's observation
+        :param compute_reward: the env's ``compute_reward`` (for ``env_goal``)
+        """
         if self.goals is None or self.spec is None:
             return True
-        achieved = self.spec.is_achieved(self.spec.achieved_subgoal(np.asarray(observation["observation"])), self.goals)
-        return all(used or bool(np.any(achieved[level:])) for level, used in enumerate(self.exhausted))
+        achieved_subgoal = self.spec.achieved_subgoal(np.asarray(observation["observation"]))
+        achieved = [bool(flag) for flag in self.spec.is_achieved(achieved_subgoal, self.goals)]
+        if self.env_goal and compute_reward is not None:
+            reward = compute_reward(observation["achieved_goal"], observation["desired_goal"], None)
+            achieved.append(bool(np.isclose(np.asarray(reward).reshape(-1)[0], 0.0)))
+        return all(used or any(achieved[level:]) for level, used in enumerate(self.exhausted))
 
 
 class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -135,7 +146,8 @@ class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         observation, reward, terminated, truncated, info = self.env.step(action)
         rule, self._rule = self._rule, None
-        if rule is not None and not (terminated or truncated) and rule.holds(observation):
+        compute_reward = getattr(self.env.unwrapped, "compute_reward", None)
+        if rule is not None and not (terminated or truncated) and rule.holds(observation, compute_reward):
             truncated = True
             info = {**info, HIERARCHY_TRUNCATED_KEY: True}
         return observation, reward, terminated, truncated, info

@@ -43,6 +43,13 @@ def test_train_writes_model_evaluations_and_checkpoints(runs: pathlib.Path) -> N
     assert evaluations["successes"].shape == (4, 2)
 
 
+@pytest.mark.parametrize("algo", ["hac", "sac"])
+def test_enjoy_names_the_algorithm_a_zip_holds(runs: pathlib.Path, algo: str, capsys: pytest.CaptureFixture) -> None:
+    model = runs / "hits" / "MomentumGate-v1_1" / "MomentumGate-v1.zip"
+    assert main(["enjoy", "--algo", algo, *ENV, "--model", str(model), "-n", "1"]) == 2
+    assert f"holds a hits model, not {algo}: use --algo hits" in capsys.readouterr().err
+
+
 def test_enjoy_runs_the_saved_model(runs: pathlib.Path, tmp_path: pathlib.Path, capsys: pytest.CaptureFixture) -> None:
     video = tmp_path / "hits.gif"
     arguments = ["enjoy", "--algo", "hits", *ENV, "-f", str(runs), "--exp-id", "1", "-n", "2", "--video", str(video)]

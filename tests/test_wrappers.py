@@ -65,6 +65,11 @@ def test_episode_end_rule_per_level():
     assert holds(0.5, (False, True))
     assert holds(0.0, (True, True))
     assert EpisodeEndRule().holds({"observation": np.zeros(1)})  # no goals: always
+    # The env goal reached completes every level's action (HAC's top level checks it too).
+    observation = {"observation": np.zeros(1), "achieved_goal": np.zeros(1), "desired_goal": np.ones(1)}
+    rule = EpisodeEndRule(spec, goals, (False, False), env_goal=True)
+    assert not rule.holds(observation, lambda achieved, desired, info: -1.0)
+    assert rule.holds(observation, lambda achieved, desired, info: np.array([0.0]))
 
 
 def test_hierarchy_episode_end_truncates_only_the_requested_step():

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import pathlib
+import zipfile
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,6 +30,27 @@ class Episode:
     subgoals: int
 
 
+def saved_algo(path: pathlib.Path) -> str | None:
+    """
+    Which of ``hits``, ``hac`` and ``sac`` a saved zip holds, from the parameters in its ``data`` (``None`` if
+    unreadable).
+
+    :param path: the model's zip file
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    if "delta_t_max" in data and "n_levels" in data:
+        return "hits"
+    if "max_actions" in data and "n_levels" in data:
+        return "hac"
+    if "ent_coef" in data or "replay_buffer_class" in data:
+        return "sac"
+    return None
+
+
 def load_model(algo: str, path: str | pathlib.Path, env: gym.Env, device: str = "auto") -> BaseAlgorithm:
     """
     Load a saved model with ``env`` attached (HAC's ``predict`` and SAC+HER's buffer need the env's reward).
@@ -41,6 +64,9 @@ def load_model(algo: str, path: str | pathlib.Path, env: gym.Env, device: str = 
     path = pathlib.Path(path)
     if not path.is_file():
         raise ZooError(f"No saved model at {path}.")
+    saved = saved_algo(path)
+    if saved is not None and saved != algo and not (algo == "hac_time" and saved == "hac"):
+        raise ZooError(f"{path} holds a {saved} model, not {algo}: use --algo {saved}.")
     # DummyVecEnv calls the lambda at once: the VecEnv wraps this very env object.
     return PROJECT_ALGOS[algo].load(path, env=DummyVecEnv([lambda: env]), device=device)
 
