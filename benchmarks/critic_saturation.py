@@ -90,8 +90,8 @@ def actor_extremes(learner: Any, n_samples: int) -> str:
     samples = learner.replay_buffer.sample(n_samples, env=None)
     with th.no_grad():
         mean, log_std, _ = learner.actor.get_action_dist_params(samples.observations)
-    mean_size = mean.abs().numpy()
-    log_std = log_std.numpy()
+    mean_size = mean.abs().cpu().numpy()
+    log_std = log_std.cpu().numpy()
     low, high = ORIGINAL_LOG_STD_RANGE
     outside = np.mean((log_std < low) | (log_std > high))
     return (

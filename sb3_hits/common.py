@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import inspect
 import io
+import math
 import pathlib
 import time
 import warnings
@@ -19,6 +20,7 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
@@ -175,7 +177,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     ) -> None:
         super().__init__(
             policy,  # type: ignore[arg-type]
-            with_episode_end(env),
+            env,
             learning_rate=3e-4,  # each level has its own; see level_kwargs
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -262,21 +264,32 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             if key in merged:
                 raise ValueError(f"`{key}` cannot be set for level {level}: {reason}.")
         hierarchy = {key: merged.pop(key) for key in HIERARCHY_LEVEL_KEYS if key in merged}
-        gradient_steps = hierarchy.get("gradient_steps")
-        if gradient_steps == -1:
-            hierarchy["gradient_steps"] = 1.0  # SB3's -1: as many gradient steps as env steps
-        elif gradient_steps is not None and not gradient_steps >= 0:
-            raise ValueError(
-                f"gradient_steps of level {level} must be a number of gradient steps per env step (0 or more, "
-                f"may be fractional) or -1 (one per env step), got {gradient_steps}."
-            )
+        if "gradient_steps" in hierarchy:
+            hierarchy["gradient_steps"] = self._check_gradient_steps(hierarchy["gradient_steps"], level)
         return merged, hierarchy
+
+    @staticmethod
+    def _check_gradient_steps(gradient_steps: Any, level: int) -> float:
+        """A level's gradient steps per env step: 0 or more (fractional allowed), or SB3's -1 (one per env step)."""
+        try:
+            value = float(gradient_steps)
+        except (TypeError, ValueError):
+            value = math.nan
+        if value == -1:
+            return 1.0  # SB3's -1: as many gradient steps as env steps
+        if not value >= 0:
+            raise ValueError(
+                f"gradient_steps of level {level} must be a number of gradient steps per env step (0 or more, may be "
+                f"fractional) or -1 (one per env step), got {gradient_steps!r}."
+            )
+        return value
 
     @staticmethod
     def _check_train_freq(train_freq: Any) -> int | None:
         """``train_freq`` as env steps, or ``None`` for after every episode; SB3's tuple forms are understood."""
         if isinstance(train_freq, tuple | list) and len(train_freq) == 2:
             frequency, unit = train_freq
+            unit = getattr(unit, "value", unit)  # SB3's TrainFreq holds a TrainFrequencyUnit
             if unit == "episode" and frequency == 1:
                 return None
             if unit == "step":
@@ -446,8 +459,13 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
 
     # ------------------------------------------------------------------ env
+    @staticmethod
+    def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        # SB3 builds every env it is given through here (construction, set_env, load): add the episode-end wrapper.
+        return BaseAlgorithm._wrap_env(with_episode_end(env), verbose, monitor_wrapper)
+
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        super().set_env(with_episode_end(env), force_reset=force_reset)  # type: ignore[arg-type]
+        super().set_env(env, force_reset=force_reset)
         assert self.env is not None
         self._check_compute_reward(self.env)
         self._rollout = None
@@ -608,6 +626,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self._set_level_loggers()
         assert self.env is not None
         self._episode_end_wrapped = np.asarray(self.env.env_is_wrapped(HierarchyEpisodeEnd), dtype=bool)
+        self._check_episode_end_requests()
         callback.on_training_start(locals(), globals())
         assert self.env is not None
         steps_since_training = 0
@@ -707,6 +726,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
                     next_obs[key][env_index] = terminal[key]
         return next_obs
 
+    def _check_episode_end_requests(self) -> None:
+        """Stop asking envs for episode ends they cannot be told about (HAC's rules pickled to worker processes)."""
+
     def _request_episode_end(self, env_index: int, rule: EpisodeEndRule | None = None) -> None:
         """
         Ask env ``env_index`` to truncate its next step (if ``rule`` holds), so that the wrappers around it see the
@@ -724,11 +746,21 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         assert self.env is not None
         if not self._warned_direct_reset:
             self._warned_direct_reset = True
+            if env_index < len(self._episode_end_wrapped) and self._episode_end_wrapped[env_index]:
+                reason = (
+                    "its HierarchyEpisodeEnd wrapper did not end it (its goal check sees the env's own observation, "
+                    "which differs from the one the hierarchy gets, e.g. under VecNormalize)"
+                )
+            else:
+                reason = (
+                    "the env has no HierarchyEpisodeEnd wrapper: wrap each env in sb3_hits.HierarchyEpisodeEnd "
+                    "inside Monitor, e.g. make_vec_env(lambda: HierarchyEpisodeEnd(gym.make(env_id)), ...), or pass "
+                    "a single env or its id"
+                )
             warnings.warn(
-                f"{type(self).__name__} ended an episode of env {env_index} (its subgoal budget) by resetting the env "
-                "itself: wrappers around the env (Monitor's episode rows, VecNormalize, VecMonitor) do not see that "
-                "episode end. Wrap each env in sb3_hits.HierarchyEpisodeEnd inside Monitor, e.g. "
-                "make_vec_env(lambda: HierarchyEpisodeEnd(gym.make(env_id)), ...), or pass the env id.",
+                f"{type(self).__name__} ended an episode of env {env_index} (subgoal budget or env goal) by resetting "
+                "the env itself, so wrappers around the env (Monitor's episode rows, VecNormalize, VecMonitor) do not "
+                f"see that episode end: {reason}.",
                 stacklevel=2,
             )
         result = self.env.env_method("reset", indices=[env_index])[0]
@@ -736,18 +768,23 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         return {key: np.asarray(value) for key, value in observation.items()}
 
 
-def with_episode_end(env: GymEnv | str | None) -> GymEnv | None:
+def with_episode_end(env: GymEnv) -> GymEnv:
     """
-    An env id or a single env wrapped in :class:`HierarchyEpisodeEnd` (before SB3 adds its Monitor, so that the
-    Monitor sees the budget's episode ends); VecEnvs are returned as given.
+    A single env with :class:`HierarchyEpisodeEnd`: directly inside its ``Monitor`` if it has one (so that the
+    Monitor sees the hierarchy's episode ends), else around it (SB3 then adds its Monitor outside). VecEnvs are
+    returned as given.
 
-    :param env: the env, its id, or ``None``
+    :param env: the env
     """
-    if isinstance(env, str):
-        env = gym.make(env)
-    if isinstance(env, gym.Env) and not is_wrapped(env, HierarchyEpisodeEnd):
-        env = HierarchyEpisodeEnd(env)
-    return env
+    if not isinstance(env, gym.Env) or is_wrapped(env, HierarchyEpisodeEnd):
+        return env
+    wrapper: Any = env
+    while isinstance(wrapper, gym.Wrapper):
+        if isinstance(wrapper, Monitor):
+            wrapper.env = HierarchyEpisodeEnd(wrapper.env)
+            return env
+        wrapper = wrapper.env
+    return HierarchyEpisodeEnd(env)
 
 
 class RolloutStats:

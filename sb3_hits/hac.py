@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import pickle
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -12,6 +14,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hits.buffers import HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
@@ -394,20 +397,36 @@ class HAC(HierarchicalAlgorithm):
         self._record_step_locals(new_obs, actions, rewards, episode_ends, infos)
         return episodes_ended
 
+    def _check_episode_end_requests(self) -> None:
+        assert self.env is not None
+        if isinstance(self.env.unwrapped, DummyVecEnv) or not self._episode_end_wrapped.any():
+            return
+        try:
+            pickle.dumps(self.subgoal_spec)
+        except (pickle.PicklingError, AttributeError, TypeError) as error:
+            self._episode_end_wrapped[:] = False
+            warnings.warn(
+                f"HAC cannot send its episode-end rules to the env processes: the subgoal spec does not pickle "
+                f"({error}); episodes the hierarchy ends are reset directly. Give SubgoalSpec a module-level "
+                "achieved_subgoal_fn (or indices) to keep Monitor and VecNormalize informed.",
+                stacklevel=3,
+            )
+
     def _request_budget_episode_ends(self, rollout: _HACRollout) -> None:
         """
-        Where the top level's last budgeted action is under way, ask the env to end the episode at this step if
-        the step completes it, i.e. if every level below completes its action (see :class:`EpisodeEndRule`).
+        Ask each env to end the episode at this step if the step ends it for the hierarchy (see
+        :class:`EpisodeEndRule`): when the top level's last budgeted action is under way or, with the env goal as
+        the top's goal, at every step (an env need not terminate on its goal).
         """
-        if self.subgoal_budget is None:
-            return
         top = self.n_levels - 1
-        for env_index in np.flatnonzero(rollout.counts[:, top] + 1 >= self.subgoal_budget):
+        env_goal = self.top_reward == "goal"
+        for env_index in range(len(rollout.counts)):
             counts = rollout.counts[env_index]
-            exhausted = tuple(bool(counts[level] + 1 >= self._horizon(level)) for level in range(top))
-            env_goal = self.top_reward == "goal"
+            exhausted = tuple(bool(counts[level] + 1 >= self._horizon(level)) for level in range(self.n_levels))
+            if not (exhausted[top] or env_goal):
+                continue
             rule = EpisodeEndRule(self.subgoal_spec, rollout.goals[env_index].copy(), exhausted, env_goal)
-            self._request_episode_end(int(env_index), rule)
+            self._request_episode_end(env_index, rule)
 
     def _complete_actions(
         self,

@@ -85,14 +85,15 @@ class EpisodeEndRule:
     """
     When a hierarchy's next env step ends its episode, as a condition on that step's observation.
 
-    Without ``goals`` the step ends it unconditionally (HiTS: the last subgoal's time is up). HAC's top level ends
-    the episode when its last budgeted action completes, i.e. when every level below completes its action: level
-    ``l`` does if it has used its attempts (``exhausted[l]``) or the goal of a level ``k >= l`` (``goals[k]``) holds.
+    Without ``goals`` the step ends it unconditionally (HiTS: the last subgoal's time is up). HAC ends the episode
+    when its top level's action completes and it has no attempts left, or when the env goal is reached. Level ``l``
+    completes its action if it has used its attempts under its goal (``exhausted[l]``) or the goal of a level
+    ``k >= l`` holds (``goals[k]`` below the top; the env goal at the top, if ``env_goal``).
 
     :param spec: the subgoal spec that says whether a goal holds
-    :param goals: the current goals of the levels below the top, lowest first, shape ``(levels, subgoal_dim)``
-    :param exhausted: per level below the top, whether this step uses its last attempt under its goal
-    :param env_goal: the env goal reached (``compute_reward`` 0) completes every level's action too
+    :param goals: the current goals of the levels below the top, lowest first, shape ``(levels - 1, subgoal_dim)``
+    :param exhausted: per level, the top included, whether this step uses its last attempt
+    :param env_goal: the env goal (``compute_reward`` 0) counts as the top level's goal
     """
 
     spec: SubgoalSpec | None = None
@@ -111,19 +112,24 @@ class EpisodeEndRule:
             return True
         achieved_subgoal = self.spec.achieved_subgoal(np.asarray(observation["observation"]))
         achieved = [bool(flag) for flag in self.spec.is_achieved(achieved_subgoal, self.goals)]
+        env_goal_reached = False
         if self.env_goal and compute_reward is not None:
             reward = compute_reward(observation["achieved_goal"], observation["desired_goal"], None)
-            achieved.append(bool(np.isclose(np.asarray(reward).reshape(-1)[0], 0.0)))
+            env_goal_reached = bool(np.isclose(np.asarray(reward).reshape(-1)[0], 0.0))
+        achieved.append(env_goal_reached)
         return all(used or any(achieved[level:]) for level, used in enumerate(self.exhausted))
 
 
 class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
-    Lets a hierarchy end an episode (its subgoal budget is used up) as a truncation of the env's own step.
+    Lets a hierarchy end an episode (its subgoal budget is used up; for HAC also the env goal reached in an env
+    that does not terminate on it) as a truncation of the env's own step.
 
     Without it, HiTS and HAC reset the env themselves, which the wrappers around it do not see: a ``Monitor``
     writes no row for that episode and a ``VecNormalize`` hands over the reset observation unnormalised. Put it
-    inside ``Monitor``; the envs of ``sb3_hits_envs`` and envs the algorithms build from an id have it already.
+    inside ``Monitor``; the envs of ``sb3_hits_envs`` and single envs (or ids) given to the algorithms have it.
+    HAC's rule checks goals on the env's own observation: with observation normalisation (``VecNormalize``) it can
+    disagree with the hierarchy, which then resets the env itself (with a warning).
     Before a step that may end the episode the hierarchy calls :meth:`request_episode_end` (through the VecEnv's
     ``env_method``); if the rule holds, the step returns ``truncated=True`` with ``info["hierarchy_truncated"]``.
 

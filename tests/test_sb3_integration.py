@@ -3,6 +3,7 @@
 import pytest
 from dynamic_goal_env import make_gate_env
 from stable_baselines3.common.callbacks import BaseCallback, StopTrainingOnMaxEpisodes
+from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 
 from sb3_hits import HAC, HiTS
 
@@ -62,7 +63,16 @@ def test_checkpoint_callback_saves_every_levels_replay_buffer(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("train_freq", "expected"), [((1, "episode"), None), ([1, "episode"], None), ((4, "step"), 4), (4, 4), (None, None)]
+    ("train_freq", "expected"),
+    [
+        ((1, "episode"), None),
+        ([1, "episode"], None),
+        ((4, "step"), 4),
+        (TrainFreq(4, TrainFrequencyUnit.STEP), 4),
+        (TrainFreq(1, TrainFrequencyUnit.EPISODE), None),
+        (4, 4),
+        (None, None),
+    ],
 )
 def test_sb3_train_freq_forms(train_freq, expected):
     model = HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=2, train_freq=train_freq, learner_kwargs=SMALL)
@@ -80,8 +90,11 @@ def test_gradient_steps_minus_one_is_one_per_env_step():
     assert [level._hierarchy_gradient_steps for level in model.levels] == [1.0, 1.0]
     model.learn(200)
     assert model.low._n_updates > 0
-    with pytest.raises(ValueError, match="gradient_steps of level 0 must be"):
-        HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=2, low_kwargs=dict(gradient_steps=-2))
+    for bad in (-2, "many"):
+        with pytest.raises(ValueError, match="gradient_steps of level 0 must be"):
+            HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=2, low_kwargs=dict(gradient_steps=bad))
+    from_config = HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=2, low_kwargs=dict(gradient_steps="-1"))
+    assert from_config.low._hierarchy_gradient_steps == 1.0
 
 
 @pytest.mark.parametrize("key", ["train_freq", "sde_sample_freq", "use_sde_at_warmup"])

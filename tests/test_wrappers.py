@@ -1,7 +1,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from dynamic_goal_env import make_gate_env
+from dynamic_goal_env import GateEnv, make_gate_env
 from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 
@@ -58,16 +58,19 @@ def test_episode_end_rule_per_level():
     def holds(x, exhausted):
         return EpisodeEndRule(spec, goals, exhausted).holds({"observation": np.array([x], dtype=np.float32)})
 
-    # Level 0 completes on its own goal (0.5) or a higher one; level 1 only on its goal (0.9) or its last attempt.
-    assert not holds(0.5, (False, False))
-    assert holds(0.9, (False, False))
-    assert not holds(0.0, (True, False))
-    assert holds(0.5, (False, True))
-    assert holds(0.0, (True, True))
+    # A three-level HAC whose top level takes its last budgeted action (the third flag). Level 0 completes on its
+    # own goal (0.5) or a higher one; level 1 only on its goal (0.9) or its last attempt.
+    assert not holds(0.5, (False, False, True))
+    assert holds(0.9, (False, False, True))
+    assert not holds(0.0, (True, False, True))
+    assert holds(0.5, (False, True, True))
+    assert holds(0.0, (True, True, True))
+    # Attempts left at the top: every level below completing is not enough.
+    assert not holds(0.9, (True, True, False))
     assert EpisodeEndRule().holds({"observation": np.zeros(1)})  # no goals: always
-    # The env goal reached completes every level's action (HAC's top level checks it too).
+    # The env goal reached completes every level's action, the top's included.
     observation = {"observation": np.zeros(1), "achieved_goal": np.zeros(1), "desired_goal": np.ones(1)}
-    rule = EpisodeEndRule(spec, goals, (False, False), env_goal=True)
+    rule = EpisodeEndRule(spec, goals, (False, False, False), env_goal=True)
     assert not rule.holds(observation, lambda achieved, desired, info: -1.0)
     assert rule.holds(observation, lambda achieved, desired, info: np.array([0.0]))
 
@@ -135,3 +138,77 @@ def test_unwrapped_envs_are_reset_directly_with_a_warning(algo, tmp_path):
     with pytest.warns(UserWarning, match="HierarchyEpisodeEnd inside Monitor"):
         model.learn(300)
     assert len(monitor_lengths(tmp_path)) < model._episode_num
+
+
+class GoalWithoutTermination(GateEnv):
+    """The gate env with a goal next to the start that does not end the episode when reached."""
+
+    def __init__(self) -> None:
+        super().__init__(gate=False, goal_range=(-0.35, -0.3))
+
+    def step(self, action):
+        observation, reward, _, truncated, info = super().step(action)
+        return observation, reward, False, truncated, info
+
+
+def test_hac_episodes_ended_at_the_env_goal_reach_the_monitor(tmp_path):
+    import warnings
+
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from sb3_hits import HAC, HierarchyEpisodeEnd
+
+    def make_env():
+        return HierarchyEpisodeEnd(gym.wrappers.TimeLimit(GoalWithoutTermination(), max_episode_steps=40))
+
+    env = make_vec_env(make_env, n_envs=2, monitor_dir=str(tmp_path))
+    small = dict(buffer_size=1000, batch_size=16, policy_kwargs=dict(net_arch=[8]))
+    model = HAC("MultiInputPolicy", env, subgoal_budget=None, max_actions=[4], seed=0, learner_kwargs=small)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        model.learn(400)
+    lengths = monitor_lengths(tmp_path)
+    assert len(lengths) == model._episode_num
+    assert min(lengths) < 40  # some ended at the goal, which the env itself never ends an episode for
+
+
+def test_a_single_env_gets_the_wrapper_inside_its_monitor(tmp_path):
+    from stable_baselines3.common.monitor import Monitor
+
+    from sb3_hits import HierarchyEpisodeEnd, HiTS
+
+    monitor = Monitor(make_gate_env())
+    model = budget_model("hits", monitor)
+    assert isinstance(monitor.env, HierarchyEpisodeEnd)
+    model.learn(300)
+    assert len(monitor.get_episode_lengths()) == model._episode_num > 0
+    model.save(tmp_path / "model")
+    loaded = HiTS.load(tmp_path / "model", env=make_gate_env())
+    assert loaded.env.env_is_wrapped(HierarchyEpisodeEnd) == [True]
+
+
+def test_an_env_id_is_made_for_rgb_array_rendering():
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    model = HiTS("MultiInputPolicy", "MomentumGate-v1", learner_kwargs=dict(buffer_size=1000))
+    assert model.env.get_attr("render_mode") == ["rgb_array"]
+
+
+def test_hac_falls_back_when_its_rule_cannot_reach_worker_processes():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from sb3_hits import HAC, HierarchyEpisodeEnd
+
+    spec = SubgoalSpec(
+        spaces.Box(-1.0, 1.0, shape=(1,)), thresholds=[0.05], achieved_subgoal_fn=lambda obs: obs[..., :1]
+    )
+    env = SubprocVecEnv([lambda: HierarchyEpisodeEnd(make_gate_env())] * 2)
+    small = dict(buffer_size=1000, batch_size=16, policy_kwargs=dict(net_arch=[8]))
+    model = HAC(
+        "MultiInputPolicy", env, subgoal_spec=spec, subgoal_budget=2, max_actions=3, seed=0, learner_kwargs=small
+    )
+    with pytest.warns(UserWarning, match="cannot send its episode-end rules"):
+        model.learn(100)
+    assert model._episode_num > 0
+    env.close()
