@@ -212,3 +212,30 @@ def test_hac_falls_back_when_its_rule_cannot_reach_worker_processes():
         model.learn(100)
     assert model._episode_num > 0
     env.close()
+
+
+def test_vec_normalize_normalizes_the_observation_after_a_budget_end():
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_hits import HierarchyEpisodeEnd
+
+    env = VecNormalize(
+        make_vec_env(lambda: HierarchyEpisodeEnd(make_gate_env()), n_envs=2), norm_obs_keys=["observation"]
+    )
+
+    class CheckNormalized(BaseCallback):
+        episode_ends = 0
+
+        def _on_step(self) -> bool:
+            # What the hierarchy got is the normalized version of the env's last raw observation, also right after
+            # the budget ended an episode (a direct reset would hand over the raw reset observation).
+            expected = env.normalize_obs(env.get_original_obs())["observation"]
+            np.testing.assert_allclose(self.locals["new_obs"]["observation"], expected, rtol=1e-5)
+            self.episode_ends += int(self.locals["dones"].sum())
+            return True
+
+    check = CheckNormalized()
+    budget_model("hits", env).learn(200, callback=check)
+    assert check.episode_ends > 10
