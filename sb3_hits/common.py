@@ -727,7 +727,18 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         return next_obs
 
     def _check_episode_end_requests(self) -> None:
-        """Stop asking envs for episode ends they cannot be told about (HAC's rules pickled to worker processes)."""
+        """
+        Tell the wrapped envs whether reaching the env goal ends an episode (HAC's does, HiTS's does not), and
+        stop asking envs for episode ends they cannot be told about (HAC's rules pickled to worker processes).
+        """
+        assert self.env is not None
+        wrapped = [int(index) for index in np.flatnonzero(self._episode_end_wrapped)]
+        if wrapped:
+            self.env.env_method("end_episodes_at_env_goal", self._ends_episodes_at_env_goal(), indices=wrapped)
+
+    def _ends_episodes_at_env_goal(self) -> bool:
+        """Whether the hierarchy ends an episode when the env goal is reached, even if the env does not."""
+        return False
 
     def _request_episode_end(self, env_index: int, rule: EpisodeEndRule | None = None) -> None:
         """

@@ -397,7 +397,11 @@ class HAC(HierarchicalAlgorithm):
         self._record_step_locals(new_obs, actions, rewards, episode_ends, infos)
         return episodes_ended
 
+    def _ends_episodes_at_env_goal(self) -> bool:
+        return self.top_reward == "goal"
+
     def _check_episode_end_requests(self) -> None:
+        super()._check_episode_end_requests()
         assert self.env is not None
         if isinstance(self.env.unwrapped, DummyVecEnv) or not self._episode_end_wrapped.any():
             return
@@ -414,17 +418,17 @@ class HAC(HierarchicalAlgorithm):
 
     def _request_budget_episode_ends(self, rollout: _HACRollout) -> None:
         """
-        Ask each env to end the episode at this step if the step ends it for the hierarchy (see
-        :class:`EpisodeEndRule`): when the top level's last budgeted action is under way or, with the env goal as
-        the top's goal, at every step (an env need not terminate on its goal).
+        Where the top level's last budgeted action is under way, ask the env to end the episode at this step if
+        the step completes it (see :class:`EpisodeEndRule`). Episodes ended by the env goal need no request: the
+        wrapper was told at the start of ``learn``.
         """
+        if self.subgoal_budget is None:
+            return
         top = self.n_levels - 1
-        env_goal = self.top_reward == "goal"
-        for env_index in range(len(rollout.counts)):
+        env_goal = self._ends_episodes_at_env_goal()
+        for env_index in map(int, np.flatnonzero(rollout.counts[:, top] + 1 >= self.subgoal_budget)):
             counts = rollout.counts[env_index]
             exhausted = tuple(bool(counts[level] + 1 >= self._horizon(level)) for level in range(self.n_levels))
-            if not (exhausted[top] or env_goal):
-                continue
             rule = EpisodeEndRule(self.subgoal_spec, rollout.goals[env_index].copy(), exhausted, env_goal)
             self._request_episode_end(env_index, rule)
 

@@ -80,6 +80,12 @@ def segment_steps(delta_t: float) -> int:
 HIERARCHY_TRUNCATED_KEY = "hierarchy_truncated"
 
 
+def env_goal_reached(observation: dict[str, np.ndarray], compute_reward: Callable[..., Any]) -> bool:
+    """Whether a goal env's observation reaches its goal: ``compute_reward`` gives 0 (HAC's test of the top goal)."""
+    reward = compute_reward(observation["achieved_goal"], observation["desired_goal"], None)
+    return bool(np.isclose(np.asarray(reward).reshape(-1)[0], 0.0))
+
+
 @dataclass
 class EpisodeEndRule:
     """
@@ -112,11 +118,7 @@ class EpisodeEndRule:
             return True
         achieved_subgoal = self.spec.achieved_subgoal(np.asarray(observation["observation"]))
         achieved = [bool(flag) for flag in self.spec.is_achieved(achieved_subgoal, self.goals)]
-        env_goal_reached = False
-        if self.env_goal and compute_reward is not None:
-            reward = compute_reward(observation["achieved_goal"], observation["desired_goal"], None)
-            env_goal_reached = bool(np.isclose(np.asarray(reward).reshape(-1)[0], 0.0))
-        achieved.append(env_goal_reached)
+        achieved.append(self.env_goal and compute_reward is not None and env_goal_reached(observation, compute_reward))
         return all(used or any(achieved[level:]) for level, used in enumerate(self.exhausted))
 
 
@@ -140,6 +142,16 @@ class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
         self._rule: EpisodeEndRule | None = None
+        self._end_at_env_goal = False
+
+    def end_episodes_at_env_goal(self, enabled: bool) -> None:
+        """
+        Whether every step that reaches the env goal (``compute_reward`` 0) without terminating ends the episode,
+        as HAC's episodes do; set once per ``learn`` by the hierarchy, so no request is needed at each step.
+
+        :param enabled: end them or not
+        """
+        self._end_at_env_goal = enabled
 
     def request_episode_end(self, rule: EpisodeEndRule | None = None) -> None:
         """
@@ -152,10 +164,14 @@ class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         observation, reward, terminated, truncated, info = self.env.step(action)
         rule, self._rule = self._rule, None
-        compute_reward = getattr(self.env.unwrapped, "compute_reward", None)
-        if rule is not None and not (terminated or truncated) and rule.holds(observation, compute_reward):
-            truncated = True
-            info = {**info, HIERARCHY_TRUNCATED_KEY: True}
+        if not (terminated or truncated) and (rule is not None or self._end_at_env_goal):
+            compute_reward = getattr(self.env.unwrapped, "compute_reward", None)
+            ends = rule is not None and rule.holds(observation, compute_reward)
+            if not ends and self._end_at_env_goal and compute_reward is not None:
+                ends = env_goal_reached(observation, compute_reward)
+            if ends:
+                truncated = True
+                info = {**info, HIERARCHY_TRUNCATED_KEY: True}
         return observation, reward, terminated, truncated, info
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
