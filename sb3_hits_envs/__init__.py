@@ -7,6 +7,7 @@ id                     entry point                                  T
 =====================  ===========================================  ====
 ``Platforms-v1``       ``sb3_hits_envs.platforms:PlatformsEnv``     500
 ``PlatformsTime-v1``   ``sb3_hits_envs.platforms:PlatformsTimeEnv`` 500
+``PlatformsBox2D-v1``  ``sb3_hits_envs.platforms_box2d:PlatformsBox2DEnv``  500
 ``Drawbridge-v1``      ``sb3_hits_envs.drawbridge:DrawbridgeEnv``   1000
 ``Tennis2D-v1``        ``sb3_hits_envs.tennis2d:Tennis2DEnv``       500
 ``UR5Reacher-v1``      ``sb3_hits_envs.ur5:UR5ReacherEnv``          600
@@ -18,6 +19,8 @@ id                     entry point                                  T
 
 ``MomentumGate-v1`` is not from the paper: a one-dimensional timing task (wait, then accelerate through a gate
 while it is open) on which HiTS learns in minutes, used by the quick start and the learning tests.
+``PlatformsBox2D-v1`` is Platforms on the paper's physics engine (Box2D, stepped as the original did) beside the
+pymunk ``Platforms-v1``, to compare the two engines.
 """
 
 from gymnasium.envs.registration import WrapperSpec, register, registry
@@ -29,6 +32,7 @@ __all__ = ["ENV_IDS", "SubgoalRenderMixin"]
 _ENVS = {
     "Platforms-v1": ("platforms:PlatformsEnv", 500),
     "PlatformsTime-v1": ("platforms:PlatformsTimeEnv", 500),
+    "PlatformsBox2D-v1": ("platforms_box2d:PlatformsBox2DEnv", 500),
     "Drawbridge-v1": ("drawbridge:DrawbridgeEnv", 1000),
     "Tennis2D-v1": ("tennis2d:Tennis2DEnv", 500),
     "UR5Reacher-v1": ("ur5:UR5ReacherEnv", 600),

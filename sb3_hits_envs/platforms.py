@@ -244,20 +244,7 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
         :return: observation, reward (0 on success, else -1), terminated (on success), truncated (always False:
             the registered TimeLimit truncates), info with ``is_success``
         """
-        ball = self._ball
-        ball.force = (FORCE_SCALE * min(max(float(action[0]), -1.0), 1.0), 0.0)
-        self._space.step(DT)
-        vx, vy = ball.velocity
-        if abs(vx) > MAX_BALL_VELOCITY or abs(vy) > MAX_BALL_VELOCITY:
-            ball.velocity = (
-                min(max(vx, -MAX_BALL_VELOCITY), MAX_BALL_VELOCITY),
-                min(max(vy, -MAX_BALL_VELOCITY), MAX_BALL_VELOCITY),
-            )
-        if abs(ball.angular_velocity) > MAX_BALL_ANGULAR_VELOCITY:
-            ball.angular_velocity = math.copysign(MAX_BALL_ANGULAR_VELOCITY, ball.angular_velocity)
-        self._step_count += 1
-        self._update_trigger()
-        self._prepare_platforms()
+        self._advance(min(max(float(action[0]), -1.0), 1.0))
         self._tick_shown_subgoal()
         obs = self._get_obs()
         dx = float(obs["achieved_goal"][0]) - float(self._goal[0])
@@ -285,6 +272,23 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
         return float(reward) if reward.ndim == 0 else reward
 
     # ------------------------------------------------------------------ internals
+    def _advance(self, action: float) -> None:
+        """One physics step with the horizontal force ``0.1 · action``, the velocity clips and the trigger."""
+        ball = self._ball
+        ball.force = (FORCE_SCALE * action, 0.0)
+        self._space.step(DT)
+        vx, vy = ball.velocity
+        if abs(vx) > MAX_BALL_VELOCITY or abs(vy) > MAX_BALL_VELOCITY:
+            ball.velocity = (
+                min(max(vx, -MAX_BALL_VELOCITY), MAX_BALL_VELOCITY),
+                min(max(vy, -MAX_BALL_VELOCITY), MAX_BALL_VELOCITY),
+            )
+        if abs(ball.angular_velocity) > MAX_BALL_ANGULAR_VELOCITY:
+            ball.angular_velocity = math.copysign(MAX_BALL_ANGULAR_VELOCITY, ball.angular_velocity)
+        self._step_count += 1
+        self._update_trigger()
+        self._prepare_platforms()
+
     def _update_trigger(self) -> None:
         if self._trigger_step is not None and self._step_count - self._trigger_step >= TRIGGER_ACTIVE_STEPS:
             self._trigger_step = None  # one platform1 cycle is over: the trigger can fire again
@@ -385,7 +389,13 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
         for center, size in STATIC_BOXES:
             box(center, size, fill=(110, 110, 120))
         for body in self._platforms:
-            box((body.position.x, body.position.y), PLATFORM_SIZE, fill=(150, 100, 50), outline=(90, 55, 20), width=2)
+            box(
+                (float(body.position[0]), float(body.position[1])),
+                PLATFORM_SIZE,
+                fill=(150, 100, 50),
+                outline=(90, 55, 20),
+                width=2,
+            )
         trigger_colour = (60, 190, 80) if self.trigger_active else (210, 60, 50)
         box(TRIGGER_CENTER, (2 * TRIGGER_HALF_SIZE, 2 * TRIGGER_HALF_SIZE), outline=trigger_colour, width=3)
         goal = (float(self._goal[0]), float(self._goal[1]))
@@ -412,10 +422,11 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
             if label is not None:
                 draw.text((10, 16), label, fill=(0, 0, 0))
         ball = self._ball
-        circle((ball.position.x, ball.position.y), BALL_RADIUS, fill=(40, 90, 200))
+        ball_x, ball_y, angle = float(ball.position[0]), float(ball.position[1]), float(ball.angle)
+        circle((ball_x, ball_y), BALL_RADIUS, fill=(40, 90, 200))
         # A spoke shows the ball's rotation.
-        spoke = ball.position + pymunk.Vec2d(BALL_RADIUS, 0.0).rotated(ball.angle)
-        draw.line([px(*ball.position), px(*spoke)], fill=(255, 255, 255), width=2)
+        spoke = (ball_x + BALL_RADIUS * math.cos(angle), ball_y + BALL_RADIUS * math.sin(angle))
+        draw.line([px(ball_x, ball_y), px(*spoke)], fill=(255, 255, 255), width=2)
         draw.text((width - 80, 16), f"step {self._step_count}", fill=(0, 0, 0))
         return np.asarray(image, dtype=np.uint8)
 

@@ -26,6 +26,24 @@ Platforms-v1:
     - {ent_coef: 0.0046}
     - {ent_coef: 1.69}
 
+# Platforms on the original's Box2D physics (a twin of Platforms-v1 to compare the engines).
+PlatformsBox2D-v1:  # the values of HAC on Platforms-v1
+  n_timesteps: !!float 5e6
+  policy: MultiInputPolicy
+  n_levels: 2
+  subgoal_budget: 10
+  learner_kwargs:
+    learning_rate: 1.436e-4
+    tau: 0.0124
+    batch_size: 1024
+    gradient_steps: 0.5
+    learning_starts: 20000
+    gamma: 0.98  # not tuned
+    policy_kwargs: {net_arch: [32, 32]}
+  level_kwargs:
+    - {ent_coef: 0.0046}
+    - {ent_coef: 1.69}
+
 # HAC+time: the subgoal gets a desired time (the observation's last entry is the episode time).
 PlatformsTime-v1:  # not tuned: the values of HAC on Platforms-v1
   n_timesteps: !!float 5e6

@@ -26,6 +26,22 @@ Platforms-v1:
   low_kwargs: {ent_coef: 0.00419, gamma: 0.99}
   high_kwargs: {ent_coef: 1.117, gamma: 0.97}
 
+# Platforms on the original's Box2D physics (a twin of Platforms-v1 to compare the engines).
+PlatformsBox2D-v1:  # the values of Platforms-v1
+  n_timesteps: !!float 5e6
+  policy: MultiInputPolicy
+  subgoal_budget: 10
+  delta_t_cost: 0.0532
+  learner_kwargs:
+    learning_rate: 1.94e-4
+    tau: 0.0214
+    batch_size: 512
+    gradient_steps: 0.5
+    learning_starts: 20000
+    policy_kwargs: {net_arch: [32, 32]}
+  low_kwargs: {ent_coef: 0.00419, gamma: 0.99}
+  high_kwargs: {ent_coef: 1.117, gamma: 0.97}
+
 # Platforms with the episode time in the observation (made for HAC+time); HiTS runs on it unchanged.
 PlatformsTime-v1:  # not tuned: the values of Platforms-v1
   n_timesteps: !!float 5e6

@@ -18,6 +18,22 @@ Platforms-v1:
   gamma: 0.99  # not tuned
   policy_kwargs: {net_arch: [32, 32]}
 
+# Platforms on the original's Box2D physics (a twin of Platforms-v1 to compare the engines).
+PlatformsBox2D-v1:  # the values of Platforms-v1
+  n_timesteps: !!float 5e6
+  policy: MultiInputPolicy
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
+  learning_rate: 3.75e-4
+  tau: 0.0078
+  ent_coef: 0.00208
+  batch_size: 1024
+  train_freq: 2
+  gradient_steps: 1
+  learning_starts: 20000
+  gamma: 0.99  # not tuned
+  policy_kwargs: {net_arch: [32, 32]}
+
 PlatformsTime-v1:  # not tuned: the values of Platforms-v1
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
