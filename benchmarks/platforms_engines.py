@@ -1,0 +1,126 @@
+"""
+Platforms on pymunk (Platforms-v1) against the original's Box2D physics (PlatformsBox2D-v1): how forgiving is each?
+
+The scripted controller of ``sb3_hits_envs.platforms`` solves both. This script measures, per engine, over a grid of
+launch phases (the controller's one timing choice) and with Gaussian noise added to its actions:
+
+* the share of episodes that reach the goal and the mean steps to the goal;
+* the share that get the ball onto platform1 (the transfer the learned lower levels miss on Platforms-v1);
+* during the ride up on platform1, the largest gap between ball and platform (how much the ball hops).
+
+Usage::
+
+    python benchmarks/platforms_engines.py --output benchmarks/results/Platforms-v1/engines.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+from collections.abc import Callable
+
+import numpy as np
+
+from sb3_hits_envs.platforms import BALL_RADIUS, PLATFORM_SIZE, PlatformsEnv, ScriptedController
+from sb3_hits_envs.platforms_box2d import PlatformsBox2DEnv
+
+ENGINES: dict[str, Callable[[], PlatformsEnv]] = {
+    "pymunk (Platforms-v1)": PlatformsEnv,
+    "Box2D, original platform1 velocity (PlatformsBox2D-v1)": PlatformsBox2DEnv,
+    "Box2D, true platform1 velocity": lambda: PlatformsBox2DEnv(original_platform1_velocity=False),
+}
+
+
+def run_episode(env: PlatformsEnv, launch_phase: float, noise: float, seed: int) -> tuple[bool, int, bool, float]:
+    """
+    One episode of the scripted controller with Gaussian action noise.
+
+    :param env: the env (unwrapped; 500 steps at most)
+    :param launch_phase: the controller's launch phase (rad)
+    :param noise: standard deviation of the noise added to every action (then clipped to [-1, 1])
+    :param seed: seeds the env and the noise
+    :return: success, steps, whether the ball got onto platform1, largest ball-platform1 gap during the ride (m)
+    """
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    controller = ScriptedController(launch_phase=launch_phase)
+    on_platform1, largest_gap = False, 0.0
+    for step in range(500):
+        action = np.clip(controller(obs) + noise * rng.standard_normal(1), -1.0, 1.0).astype(np.float32)
+        obs, _, terminated, _, _ = env.step(action)
+        o = obs["observation"]
+        ball_x, ball_y, platform1_y = float(o[0]), float(o[1]), float(o[10])
+        above_platform1 = 0.0 <= ball_x <= 0.5 and ball_y > platform1_y
+        if above_platform1 and env.trigger_active:
+            gap = ball_y - (platform1_y + PLATFORM_SIZE[1] / 2) - BALL_RADIUS
+            if gap < 0.02:
+                on_platform1 = True
+            if on_platform1:
+                largest_gap = max(largest_gap, gap)
+        if terminated:
+            return True, step + 1, on_platform1, largest_gap
+    return False, 500, on_platform1, largest_gap
+
+
+def measure(phases: np.ndarray, noises: list[float], seeds: int) -> list[dict[str, object]]:
+    """Run every engine over the phase grid, each noise level and ``seeds`` seeds per cell."""
+    rows: list[dict[str, object]] = []
+    for name, make in ENGINES.items():
+        env = make()
+        for noise in noises:
+            results = [run_episode(env, phase, noise, seed) for phase in phases for seed in range(seeds)]
+            successes = [r for r in results if r[0]]
+            rows.append(
+                {
+                    "engine": name,
+                    "noise": noise,
+                    "episodes": len(results),
+                    "success": len(successes) / len(results),
+                    "onto_platform1": float(np.mean([r[2] for r in results])),
+                    "steps_to_goal": float(np.mean([r[1] for r in successes])) if successes else float("nan"),
+                    "largest_gap": float(np.max([r[3] for r in results])),
+                }
+            )
+            print(rows[-1], flush=True)
+    return rows
+
+
+def to_markdown(rows: list[dict[str, object]], command: str) -> str:
+    lines = [
+        "# Platforms: pymunk against the original's Box2D physics, under the scripted controller",
+        "",
+        "| engine | action noise σ | episodes | success | ball onto platform1 | mean steps to goal | "
+        "largest ball–platform1 gap on the ride (m) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['engine']} | {row['noise']} | {row['episodes']} | {row['success']:.2f} | "
+            f"{row['onto_platform1']:.2f} | {row['steps_to_goal']:.0f} | {row['largest_gap']:.3f} |"
+        )
+    lines += ["", "Produced by:", "", f"    {command}", ""]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--phases", type=int, default=41, help="launch phases on a grid over [0.5, 3.5] rad")
+    parser.add_argument("--noises", type=float, nargs="+", default=[0.0, 0.3, 0.6])
+    parser.add_argument("--seeds", type=int, default=3, help="env and noise seeds per phase")
+    parser.add_argument("--output", type=pathlib.Path, default=None, help="write the markdown table here")
+    args = parser.parse_args()
+    rows = measure(np.linspace(0.5, 3.5, args.phases), args.noises, args.seeds)
+    command = (
+        f"python benchmarks/platforms_engines.py --phases {args.phases} --noises "
+        f"{' '.join(str(n) for n in args.noises)} --seeds {args.seeds}"
+        + (f" --output {args.output}" if args.output else "")
+    )
+    table = to_markdown(rows, command)
+    print(table)
+    if args.output is not None:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(table)
+
+
+if __name__ == "__main__":
+    main()
