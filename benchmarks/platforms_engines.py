@@ -8,9 +8,14 @@ launch phases (the controller's one timing choice) and with Gaussian noise added
 * the share that get the ball onto platform1 (the transfer the learned lower levels miss on Platforms-v1);
 * during the ride up on platform1, the largest gap between ball and platform (how much the ball hops).
 
+With ``--runs``, it also evaluates trained HiTS models of ``benchmarks/results/<env>/checkpoints/<run>/`` on each
+engine (deterministic and sampled, ``--episodes`` episodes from env seed 100 on): a policy that depends on the
+details of one engine's contacts fails on the other.
+
 Usage::
 
-    python benchmarks/platforms_engines.py --output benchmarks/results/Platforms-v1/engines.md
+    python benchmarks/platforms_engines.py --runs Platforms-v1/hits-released_seed0 \
+        --output benchmarks/results/Platforms-v1/engines.md
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ import numpy as np
 
 from sb3_hits_envs.platforms import BALL_RADIUS, PLATFORM_SIZE, PlatformsEnv, ScriptedController
 from sb3_hits_envs.platforms_box2d import PlatformsBox2DEnv
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
 ENGINES: dict[str, Callable[[], PlatformsEnv]] = {
     "pymunk (Platforms-v1)": PlatformsEnv,
@@ -85,7 +92,52 @@ def measure(phases: np.ndarray, noises: list[float], seeds: int) -> list[dict[st
     return rows
 
 
-def to_markdown(rows: list[dict[str, object]], command: str) -> str:
+def evaluate_runs(runs: list[str], episodes: int) -> list[dict[str, object]]:
+    """Evaluate each run's final model on each engine, deterministic and sampled."""
+    import gymnasium as gym
+
+    from sb3_hits import HiTS
+    from sb3_hits.evaluation import evaluate_hierarchy
+
+    rows: list[dict[str, object]] = []
+    for run in runs:
+        env_id, name = run.split("/")
+        for engine, make in ENGINES.items():
+            env = gym.wrappers.TimeLimit(make(), max_episode_steps=500)
+            model = HiTS.load(RESULTS / env_id / "checkpoints" / name / "model.zip", env=env)
+            for deterministic in (True, False):
+                result = evaluate_hierarchy(model, env, n_eval_episodes=episodes, deterministic=deterministic, seed=100)
+                rows.append(
+                    {
+                        "run": run,
+                        "steps": model.num_timesteps,
+                        "engine": engine,
+                        "policy": "deterministic" if deterministic else "sampled",
+                        "success": result["success_rate"],
+                        "length": float(np.mean(result["lengths"])),
+                    }
+                )
+                print(rows[-1], flush=True)
+    return rows
+
+
+def runs_to_markdown(rows: list[dict[str, object]]) -> list[str]:
+    lines = [
+        "",
+        "## Trained policies on each engine",
+        "",
+        "| run (trained on) | steps | engine | policy | success | mean episode length |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['run']} | {row['steps']:,} | {row['engine']} | {row['policy']} | {row['success']:.2f} | "
+            f"{row['length']:.0f} |"
+        )
+    return lines
+
+
+def to_markdown(rows: list[dict[str, object]], command: str, run_rows: list[dict[str, object]]) -> str:
     lines = [
         "# Platforms: pymunk against the original's Box2D physics, under the scripted controller",
         "",
@@ -98,6 +150,8 @@ def to_markdown(rows: list[dict[str, object]], command: str) -> str:
             f"| {row['engine']} | {row['noise']} | {row['episodes']} | {row['success']:.2f} | "
             f"{row['onto_platform1']:.2f} | {row['steps_to_goal']:.0f} | {row['largest_gap']:.3f} |"
         )
+    if run_rows:
+        lines += runs_to_markdown(run_rows)
     lines += ["", "Produced by:", "", f"    {command}", ""]
     return "\n".join(lines)
 
@@ -107,15 +161,21 @@ def main() -> None:
     parser.add_argument("--phases", type=int, default=41, help="launch phases on a grid over [0.5, 3.5] rad")
     parser.add_argument("--noises", type=float, nargs="+", default=[0.0, 0.3, 0.6])
     parser.add_argument("--seeds", type=int, default=3, help="env and noise seeds per phase")
+    parser.add_argument(
+        "--runs", nargs="*", default=[], help="trained runs as <env>/<run>, e.g. Platforms-v1/hits_seed0"
+    )
+    parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per run, engine and policy")
     parser.add_argument("--output", type=pathlib.Path, default=None, help="write the markdown table here")
     args = parser.parse_args()
     rows = measure(np.linspace(0.5, 3.5, args.phases), args.noises, args.seeds)
+    run_rows = evaluate_runs(args.runs, args.episodes)
     command = (
         f"python benchmarks/platforms_engines.py --phases {args.phases} --noises "
         f"{' '.join(str(n) for n in args.noises)} --seeds {args.seeds}"
+        + (f" --runs {' '.join(args.runs)} --episodes {args.episodes}" if args.runs else "")
         + (f" --output {args.output}" if args.output else "")
     )
-    table = to_markdown(rows, command)
+    table = to_markdown(rows, command, run_rows)
     print(table)
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)
