@@ -326,3 +326,33 @@ def test_actor_extremes_measure_the_original_clamps() -> None:
         actor.mu.bias.fill_(-2.5)
         actor.log_std.bias.fill_(1.5)
     assert critic_saturation.actor_extremes(model.low, 32) == "| 2.5 | 0.00% | 1.5 … 1.5 | 0.00% |"
+
+
+def test_engine_comparison_runs_the_script_on_every_engine() -> None:
+    pytest.importorskip("Box2D")
+    import platforms_engines
+
+    for name, make in platforms_engines.ENGINES.items():
+        success, steps, on_platform1, gap = platforms_engines.run_episode(make(), 2.0, 0.0, seed=0)
+        # The scripted controller's default launch phase solves every engine, riding platform1 on the way.
+        assert success and on_platform1 and steps < 400, name
+        assert 0.0 <= gap < 0.05
+        # A launch far outside the window misses the elevator: no transfer, no success.
+        success, steps, on_platform1, _ = platforms_engines.run_episode(make(), 3.4, 0.0, seed=0)
+        assert not success and not on_platform1 and steps == 500, name
+    table = platforms_engines.to_markdown(
+        [
+            {
+                "engine": "e",
+                "noise": 0.3,
+                "episodes": 4,
+                "success": 0.5,
+                "onto_platform1": 0.75,
+                "steps_to_goal": 350.0,
+                "largest_gap": 0.012,
+            }
+        ],
+        "python benchmarks/platforms_engines.py",
+        [],
+    )
+    assert "| e | 0.3 | 4 | 0.50 | 0.75 | 350 | 0.012 |" in table and "Produced by" in table
