@@ -122,6 +122,24 @@ def apply_overrides(settings: dict[str, Any], overrides: list[str]) -> dict[str,
     return settings
 
 
+def parse_env_kwargs(pairs: list[str]) -> dict[str, Any]:
+    """
+    ``KEY=VALUE`` pairs as a dict of env constructor arguments, values read as YAML.
+
+    :param pairs: e.g. ``["original_platform1_velocity=false"]``
+    :return: ``{"original_platform1_velocity": False}``
+    """
+    import yaml
+
+    env_kwargs: dict[str, Any] = {}
+    for pair in pairs:
+        key, separator, text = pair.partition("=")
+        if not separator or not key.isidentifier():
+            raise ValueError(f"--env-kwarg {pair!r} is not NAME=VALUE (e.g. original_platform1_velocity=false).")
+        env_kwargs[key] = _parse_value(yaml.safe_load(text))
+    return env_kwargs
+
+
 def _child(container: Any, name: str, override: str) -> Any:
     """The nested setting ``name`` of a dict (created if missing) or list (by index)."""
     if isinstance(container, list):
@@ -164,21 +182,42 @@ def _evaluate_dict_strings(settings: dict[str, Any]) -> dict[str, Any]:
     return settings
 
 
-def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any], learner: str = "FastSAC") -> Any:
-    """Build a fresh model (SAC+HER for ``sac``) whose levels are ``learner`` (FastSAC or SB3's SAC)."""
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
+    """The env of a run: its id for the algorithms to make, or, with ``env_kwargs``, an instance made with them."""
+    if not env_kwargs:
+        return env_id
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+
+    return gym.make(env_id, **env_kwargs)
+
+
+def make_model(
+    algo: str,
+    env_id: str,
+    seed: int,
+    settings: dict[str, Any],
+    learner: str = "FastSAC",
+    env_kwargs: dict[str, Any] | None = None,
+) -> Any:
+    """
+    Build a fresh model (SAC+HER for ``sac``) whose levels are ``learner`` (FastSAC or SB3's SAC).
+
+    :param env_kwargs: keyword arguments of the env's constructor (e.g. ``original_platform1_velocity``)
+    """
     from stable_baselines3 import SAC, HerReplayBuffer
 
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, FastSAC, HiTS
 
     learner_class = {"FastSAC": FastSAC, "SAC": SAC}[learner]
+    env = make_env(env_id, env_kwargs)
     if algo == "hits":
-        return HiTS(
-            "MultiInputPolicy", env_id, seed=seed, low_class=learner_class, high_class=learner_class, **settings
-        )
+        return HiTS("MultiInputPolicy", env, seed=seed, low_class=learner_class, high_class=learner_class, **settings)
     if algo in ("hac", "hac_time"):
         level_classes = [learner_class] * settings.get("n_levels", 2)
-        return HAC("MultiInputPolicy", env_id, seed=seed, level_classes=level_classes, **settings)
+        return HAC("MultiInputPolicy", env, seed=seed, level_classes=level_classes, **settings)
     if algo == "sac":
         import gymnasium as gym
         from stable_baselines3.sac.policies import MultiInputPolicy
@@ -190,18 +229,18 @@ def make_model(algo: str, env_id: str, seed: int, settings: dict[str, Any], lear
         settings = {**settings, "learning_starts": max(settings.get("learning_starts", 100), episode_length)}
         # The baseline's rewards are <= 0 too: the same log-sigmoid critic as the hierarchies (SPEC §1.4).
         policy = negative_critic_policy(MultiInputPolicy)
-        return learner_class(policy, env_id, seed=seed, replay_buffer_class=HerReplayBuffer, **settings)
+        return learner_class(policy, env, seed=seed, replay_buffer_class=HerReplayBuffer, **settings)
     raise ValueError(f"Unknown algo {algo!r}: use hits, hac, hac_time or sac.")
 
 
-def evaluate(model: Any, env_id: str, n_episodes: int) -> tuple[float, float]:
+def evaluate(model: Any, env_id: str, n_episodes: int, env_kwargs: dict[str, Any] | None = None) -> tuple[float, float]:
     """Deterministic success rate and mean return, on fixed evaluation seeds."""
     import gymnasium as gym
 
     from sb3_hits.common import HierarchicalAlgorithm
     from sb3_hits.evaluation import evaluate_hierarchy
 
-    env = gym.make(env_id)
+    env = gym.make(env_id, **(env_kwargs or {}))
     if isinstance(model, HierarchicalAlgorithm):
         # Drawbridge's return is -(steps to the goal), -T on failure: an episode the budget ends counts -T.
         failure_return = -float(env.spec.max_episode_steps) if env_id == "Drawbridge-v1" else None
@@ -265,7 +304,9 @@ def recover_checkpoint(folder: pathlib.Path) -> None:
         previous.rename(folder)
 
 
-def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path, learner: str) -> Any:
+def load_checkpoint(
+    algo: str, env_id: str, folder: pathlib.Path, learner: str, env_kwargs: dict[str, Any] | None = None
+) -> Any:
     """Restore a model (SAC+HER as the ``learner`` class it was trained with), its replay buffers and RNG states."""
     import gymnasium as gym
     import torch as th
@@ -277,7 +318,7 @@ def load_checkpoint(algo: str, env_id: str, folder: pathlib.Path, learner: str) 
     # The hierarchies' zips name their levels' classes; a SAC+HER zip is loaded by the class it ran with.
     sac_class = {"FastSAC": FastSAC, "SAC": SAC}[learner]
     model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": sac_class}[algo]
-    model = model_class.load(folder / "model.zip", env=gym.make(env_id))
+    model = model_class.load(folder / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
     buffers = buffer_path(folder)
     if buffers.exists():
         model.load_replay_buffer(buffers)
@@ -309,15 +350,17 @@ def run_seed(job: dict[str, Any]) -> str:
         # The evaluation schedule is part of the run: a resumed run keeps its own.
         job = {**job, "eval_every": record["eval_every"], "eval_episodes": record["eval_episodes"]}
         record_target(record, job["steps"], csv_path.with_suffix(".json"))
+        env_kwargs = record.get("env_kwargs", {})
         # Runs recorded before FastSAC existed ran on SB3's SAC.
-        model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"))
+        model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"), env_kwargs)
         # A model keeps its levels' squashed-critic loss only through its constructor's arguments: restore it.
         set_critic_losses(model, record.get("squashed_critic_loss"))
         set_hindsight_sampling(model, record.get("hindsight_sampling"))
         elapsed = _drop_rows_after(csv_path, model.num_timesteps)
     else:
         settings = apply_overrides(load_settings(algo, env_id, job.get("hyperparams")), job.get("overrides", []))
-        model = make_model(algo, env_id, seed, settings, job.get("learner", "FastSAC"))
+        env_kwargs = job.get("env_kwargs", {})
+        model = make_model(algo, env_id, seed, settings, job.get("learner", "FastSAC"), env_kwargs)
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
             csv.writer(handle).writerow(CSV_FIELDS)
@@ -334,7 +377,7 @@ def run_seed(job: dict[str, Any]) -> str:
         start = time.time()
         model.learn(chunk, reset_num_timesteps=False)
         elapsed += time.time() - start
-        success, mean_return = evaluate(model, env_id, job["eval_episodes"])
+        success, mean_return = evaluate(model, env_id, job["eval_episodes"], env_kwargs)
         with csv_path.open("a", newline="") as handle:
             csv.writer(handle).writerow([model.num_timesteps, success, mean_return, round(elapsed, 1)])
         save_checkpoint(model, folder)
@@ -406,12 +449,13 @@ def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None
     """
     # Runs recorded before FastSAC existed ran on SB3's SAC and recorded no learner.
     recorded = {
-        key: record.get(key, default) for key, default in (("learner", "SAC"), ("overrides", []), ("hyperparams", None))
+        key: record.get(key, default)
+        for key, default in (("learner", "SAC"), ("overrides", []), ("hyperparams", None), ("env_kwargs", {}))
     }
     recorded |= {key: record[key] for key in ("eval_every", "eval_episodes")}
     asked = {
         key: job.get(key, default)
-        for key, default in (("learner", "FastSAC"), ("overrides", []), ("hyperparams", None))
+        for key, default in (("learner", "FastSAC"), ("overrides", []), ("hyperparams", None), ("env_kwargs", {}))
     }
     asked |= {key: job[key] for key in ("eval_every", "eval_episodes")}
     for key in recorded:
@@ -451,6 +495,9 @@ def command_of(job: dict[str, Any]) -> str:
     if job.get("tag"):
         command += f" --tag {job['tag']}"
     command += "".join(f" --set {shlex.quote(override)}" for override in job.get("overrides", []))
+    command += "".join(
+        f" --env-kwarg {shlex.quote(f'{key}={value}')}" for key, value in job.get("env_kwargs", {}).items()
+    )
     return command + (f" --hyperparams {job['hyperparams']}" if job.get("hyperparams") else "")
 
 
@@ -758,6 +805,14 @@ def main() -> None:
         metavar="KEY=VALUE",
         help="override one hyperparameter (dotted keys for nested ones); needs --tag",
     )
+    run.add_argument(
+        "--env-kwarg",
+        dest="env_kwargs",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="one keyword argument of the env's constructor (a YAML value); needs --tag",
+    )
     summary = commands.add_parser("report", help="plot and tabulate an env's runs")
     summary.add_argument("--env", required=True)
     commands.add_parser("overview", help="one figure with a panel per env (main runs, the paper's values)")
@@ -779,6 +834,12 @@ def main() -> None:
         return
     if args.overrides and not args.tag:
         parser.error("--set changes the hyperparameters: name the variant with --tag (not mixed with the defaults)")
+    if args.env_kwargs and not args.tag:
+        parser.error("--env-kwarg changes the env: name the variant with --tag (not mixed with the defaults)")
+    try:
+        env_kwargs = parse_env_kwargs(args.env_kwargs)
+    except ValueError as error:
+        parser.error(str(error))
     if args.overrides:  # a bad override fails here, not in a worker
         apply_overrides(load_settings(args.algo, args.env, args.hyperparams), args.overrides)
     jobs = [
@@ -793,6 +854,7 @@ def main() -> None:
             "learner": args.learner,
             "tag": args.tag,
             "overrides": args.overrides,
+            **({"env_kwargs": env_kwargs} if env_kwargs else {}),
         }
         for seed in args.seeds
     ]

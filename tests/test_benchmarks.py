@@ -47,6 +47,23 @@ def test_recorded_command_survives_the_shell() -> None:
     assert shlex.split(command)[-4:] == ["--tag", "wide", "--set", override]
 
 
+def test_env_kwargs_are_parsed_recorded_and_given_to_the_env() -> None:
+    env_kwargs = reproduce.parse_env_kwargs(["original_platform1_velocity=false", "render_mode=rgb_array"])
+    assert env_kwargs == {"original_platform1_velocity": False, "render_mode": "rgb_array"}
+    job = {"algo": "hits", "env": "PlatformsBox2D-v1", "seed": 1, "steps": 1000, "eval_every": 500, "eval_episodes": 3}
+    command = reproduce.command_of({**job, "tag": "true", "env_kwargs": {"original_platform1_velocity": False}})
+    words = shlex.split(command)
+    assert words[-2:] == ["--env-kwarg", "original_platform1_velocity=False"]
+    assert reproduce.parse_env_kwargs(words[-1:]) == {"original_platform1_velocity": False}
+    # Without env kwargs the algorithms get the id, as before; with them an env made with them.
+    assert reproduce.make_env("Platforms-v1") == "Platforms-v1"
+    pytest.importorskip("Box2D")
+    env = reproduce.make_env("PlatformsBox2D-v1", {"original_platform1_velocity": False})
+    assert env.unwrapped.original_platform1_velocity is False
+    with pytest.raises(ValueError, match="not NAME=VALUE"):
+        reproduce.parse_env_kwargs(["original platform1=1"])
+
+
 @pytest.mark.parametrize(("override", "message"), [("subgoal_budget", "not KEY=VALUE"), ("w.x=1", "not a nested")])
 def test_bad_overrides_name_the_problem(override: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):
