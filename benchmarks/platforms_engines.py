@@ -33,6 +33,7 @@ RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
 ENGINES: dict[str, Callable[[], PlatformsEnv]] = {
     "pymunk (Platforms-v1)": PlatformsEnv,
+    "pymunk, original platform1 velocity": lambda: PlatformsEnv(original_platform1_velocity=True),
     "Box2D, original platform1 velocity (PlatformsBox2D-v1)": PlatformsBox2DEnv,
     "Box2D, true platform1 velocity": lambda: PlatformsBox2DEnv(original_platform1_velocity=False),
 }

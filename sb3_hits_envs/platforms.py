@@ -143,17 +143,22 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
     (threshold 0.2); every level observes the full observation.
 
     :param render_mode: ``"human"``, ``"rgb_array"`` or ``None``
+    :param original_platform1_velocity: give platform1, while it moves, the velocity the paper's original env
+        gave it, ``-0.75 · sin(2τ·dt)``: the elevator's angular frequency 3 in place of platform1's 2, so its
+        contacts and its observed velocity are 1.5 times its real speed (its positions stay exact). False (the
+        default): the velocity that takes it to its next position.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 60}
     _OBS_DIM = 13
 
-    def __init__(self, render_mode: str | None = None) -> None:
+    def __init__(self, render_mode: str | None = None, original_platform1_velocity: bool = False) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}."
             )
         self.render_mode = render_mode
+        self.original_platform1_velocity = original_platform1_velocity
         low, high = self._observation_bounds()
         goal_box = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Dict(
@@ -307,9 +312,13 @@ class PlatformsEnv(SubgoalRenderMixin, Env):
         y0, y0_next = platform0_y(step), platform0_y(step + 1)
         platform0.position = (PLATFORM0_X, y0)
         platform0.velocity = (0.0, (y0_next - y0) / DT)
-        y1, y1_next = platform1_y(self._steps_since_trigger(step)), platform1_y(self._steps_since_trigger(step + 1))
+        steps_since_trigger = self._steps_since_trigger(step)
+        y1, y1_next = platform1_y(steps_since_trigger), platform1_y(self._steps_since_trigger(step + 1))
         platform1.position = (PLATFORM1_X, y1)
-        platform1.velocity = (0.0, (y1_next - y1) / DT)
+        if self.original_platform1_velocity and steps_since_trigger is not None:
+            platform1.velocity = (0.0, -0.75 * math.sin(2.0 * steps_since_trigger * DT))
+        else:
+            platform1.velocity = (0.0, (y1_next - y1) / DT)
 
     def _flat_observation(self) -> list[float]:
         ball = self._ball

@@ -95,9 +95,8 @@ class PlatformsBox2DEnv(PlatformsEnv):
 
     def __init__(self, render_mode: str | None = None, original_platform1_velocity: bool = True) -> None:
         self._box2d = _import_box2d()
-        self.original_platform1_velocity = original_platform1_velocity
         self._trigger_elapsed = 0  # τ: steps counted since the trigger last fired; kept after it goes inactive
-        super().__init__(render_mode=render_mode)
+        super().__init__(render_mode=render_mode, original_platform1_velocity=original_platform1_velocity)
 
     def _build_space(self) -> None:
         box2d = self._box2d

@@ -100,6 +100,25 @@ def test_platform_motion_and_trigger() -> None:
     assert math.isclose(min(platform1_y(n) for n in range(188)) + 0.05, -0.1, abs_tol=1e-3)
 
 
+@pytest.mark.parametrize(("original", "speed"), [(False, None), (True, 0.75)])
+def test_platform1_velocity_true_or_the_originals(original: bool, speed: float | None) -> None:
+    env = PlatformsEnv(original_platform1_velocity=original)
+    env.reset(seed=0)
+    env._ball.position = (0.0, -0.55)  # into the trigger
+    env.step(np.zeros(1, dtype=np.float32))
+    env._ball.position = (-0.8, -0.55)
+    assert env.trigger_active
+    for tau in range(1, 60):
+        obs, *_ = env.step(np.zeros(1, dtype=np.float32))
+        # Positions are exact either way; only the velocity differs.
+        np.testing.assert_allclose(obs["observation"][10], 0.1 + 0.25 * math.cos(2 * tau / 60), atol=1e-6)
+        if speed is None:  # the finite difference to the next position
+            expected = (platform1_y(tau + 1) - platform1_y(tau)) * 60
+        else:  # the original's -0.75 sin(2τ dt): 1.5 times the real speed
+            expected = -speed * math.sin(2 * tau / 60)
+        np.testing.assert_allclose(obs["observation"][12], expected, rtol=1e-5, atol=1e-6)
+
+
 def test_velocity_clipping() -> None:
     env = PlatformsEnv()
     env.reset(seed=0)
