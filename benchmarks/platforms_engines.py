@@ -6,7 +6,11 @@ launch phases (the controller's one timing choice) and with Gaussian noise added
 
 * the share of episodes that reach the goal and the mean steps to the goal;
 * the share that get the ball onto platform1 (the transfer the learned lower levels miss on Platforms-v1);
-* during the ride up on platform1, the largest gap between ball and platform (how much the ball hops).
+* during the ride up on platform1, the largest gap between ball and platform (how much the ball hops);
+* the ball's travel speed on the ground under full force (distance per step over steps 40 to 79 from the start),
+  beside the reported (clipped) velocity: an engine that integrates positions after the force moves the ball
+  faster than the clip it then reports;
+* the full-force launches from the start (one per waiting time 0 … 129 steps) that ride the elevator up.
 
 With ``--runs``, it also evaluates trained HiTS models of ``benchmarks/results/<env>/checkpoints/<run>/`` on each
 engine (deterministic and sampled, ``--episodes`` episodes from env seed 100 on): a policy that depends on the
@@ -68,6 +72,34 @@ def run_episode(env: PlatformsEnv, launch_phase: float, noise: float, seed: int)
         if terminated:
             return True, step + 1, on_platform1, largest_gap
     return False, 500, on_platform1, largest_gap
+
+
+def ground_motion(env: PlatformsEnv) -> dict[str, object]:
+    """Travel speed under full force and the waiting times whose full-force launch rides the elevator."""
+    env.reset(seed=0)
+    positions, velocities = [], []
+    for _ in range(80):
+        obs, *_ = env.step(np.ones(1, dtype=np.float32))
+        positions.append(float(obs["observation"][0]))
+        velocities.append(float(obs["observation"][2]))
+    rides = [wait for wait in range(130) if _launch_rides_elevator(env, wait)]
+    return {
+        "travel_speed": (positions[79] - positions[40]) / 39 * 60.0,
+        "reported_speed": float(np.mean(velocities[40:80])),
+        "rides": rides,
+    }
+
+
+def _launch_rides_elevator(env: PlatformsEnv, wait: int) -> bool:
+    obs, _ = env.reset(seed=0)
+    for step in range(300):
+        obs, *_ = env.step(np.array([0.0 if step < wait else 1.0], dtype=np.float32))
+        x, y = float(obs["observation"][0]), float(obs["observation"][1])
+        if x > 0.55 and y > -0.5:
+            return True
+        if y < -0.7:
+            return False
+    return False
 
 
 def measure(phases: np.ndarray, noises: list[float], seeds: int) -> list[dict[str, object]]:
@@ -138,7 +170,28 @@ def runs_to_markdown(rows: list[dict[str, object]]) -> list[str]:
     return lines
 
 
-def to_markdown(rows: list[dict[str, object]], command: str, run_rows: list[dict[str, object]]) -> str:
+def motion_to_markdown(motions: dict[str, dict[str, object]]) -> list[str]:
+    lines = [
+        "",
+        "## The ball on the ground under full force",
+        "",
+        "| engine | travel speed (m/s) | reported velocity (m/s) | waiting times whose launch rides the elevator |",
+        "|---|---|---|---|",
+    ]
+    for engine, motion in motions.items():
+        rides = motion["rides"]
+        assert isinstance(rides, list)
+        span = f"{len(rides)} of 130 ({rides[0]} … {rides[-1]})" if rides else "none"
+        lines.append(f"| {engine} | {motion['travel_speed']:.3f} | {motion['reported_speed']:.3f} | {span} |")
+    return lines
+
+
+def to_markdown(
+    rows: list[dict[str, object]],
+    command: str,
+    run_rows: list[dict[str, object]],
+    motions: dict[str, dict[str, object]] | None = None,
+) -> str:
     lines = [
         "# Platforms: pymunk against the original's Box2D physics, under the scripted controller",
         "",
@@ -151,6 +204,8 @@ def to_markdown(rows: list[dict[str, object]], command: str, run_rows: list[dict
             f"| {row['engine']} | {row['noise']} | {row['episodes']} | {row['success']:.2f} | "
             f"{row['onto_platform1']:.2f} | {row['steps_to_goal']:.0f} | {row['largest_gap']:.3f} |"
         )
+    if motions:
+        lines += motion_to_markdown(motions)
     if run_rows:
         lines += runs_to_markdown(run_rows)
     lines += ["", "Produced by:", "", f"    {command}", ""]
@@ -169,6 +224,7 @@ def main() -> None:
     parser.add_argument("--output", type=pathlib.Path, default=None, help="write the markdown table here")
     args = parser.parse_args()
     rows = measure(np.linspace(0.5, 3.5, args.phases), args.noises, args.seeds)
+    motions = {name: ground_motion(make()) for name, make in ENGINES.items()}
     run_rows = evaluate_runs(args.runs, args.episodes)
     command = (
         f"python benchmarks/platforms_engines.py --phases {args.phases} --noises "
@@ -176,7 +232,7 @@ def main() -> None:
         + (f" --runs {' '.join(args.runs)} --episodes {args.episodes}" if args.runs else "")
         + (f" --output {args.output}" if args.output else "")
     )
-    table = to_markdown(rows, command, run_rows)
+    table = to_markdown(rows, command, run_rows, motions)
     print(table)
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

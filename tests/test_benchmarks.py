@@ -373,3 +373,17 @@ def test_engine_comparison_runs_the_script_on_every_engine() -> None:
         [],
     )
     assert "| e | 0.3 | 4 | 0.50 | 0.75 | 350 | 0.012 |" in table and "Produced by" in table
+
+
+def test_box2d_moves_the_ball_faster_than_the_clip_it_reports() -> None:
+    pytest.importorskip("Box2D")
+    import platforms_engines
+
+    pymunk = platforms_engines.ground_motion(platforms_engines.ENGINES["pymunk (Platforms-v1)"]())
+    box2d = platforms_engines.ground_motion(platforms_engines.ENGINES["Box2D, true platform1 velocity"]())
+    # pymunk moves bodies with the velocity of the previous step: the clipped 0.9 m/s.
+    assert pymunk["travel_speed"] == pytest.approx(0.9, abs=1e-3)
+    # Box2D first adds the force's F/m·dt = 0.1 / (π·0.05²) / 60 = 0.2122 m/s, takes off at most the sliding
+    # friction's μ·g·dt = 0.2·9.8 / 60 = 0.0327 m/s, moves the ball, and only then is the velocity clipped.
+    assert box2d["travel_speed"] == pytest.approx(0.9 + 0.2122 - 0.0327, abs=0.01)
+    assert pymunk["reported_speed"] == pytest.approx(0.9) and box2d["reported_speed"] == pytest.approx(0.9)
