@@ -136,7 +136,10 @@ def parse_env_kwargs(pairs: list[str]) -> dict[str, Any]:
         key, separator, text = pair.partition("=")
         if not separator or not key.isidentifier():
             raise ValueError(f"--env-kwarg {pair!r} is not NAME=VALUE (e.g. original_platform1_velocity=false).")
-        env_kwargs[key] = _parse_value(yaml.safe_load(text))
+        value = yaml.safe_load(text)
+        # A quoted value stays a string; an unquoted 1e-3 (a string to YAML 1.1) becomes a float.
+        quoted = text.strip().startswith(("'", '"'))
+        env_kwargs[key] = value if quoted else _parse_value(value)
     return env_kwargs
 
 
@@ -496,7 +499,7 @@ def command_of(job: dict[str, Any]) -> str:
         command += f" --tag {job['tag']}"
     command += "".join(f" --set {shlex.quote(override)}" for override in job.get("overrides", []))
     command += "".join(
-        f" --env-kwarg {shlex.quote(f'{key}={value}')}" for key, value in job.get("env_kwargs", {}).items()
+        f" --env-kwarg {shlex.quote(f'{key}={json.dumps(value)}')}" for key, value in job.get("env_kwargs", {}).items()
     )
     return command + (f" --hyperparams {job['hyperparams']}" if job.get("hyperparams") else "")
 
@@ -838,8 +841,10 @@ def main() -> None:
         parser.error("--env-kwarg changes the env: name the variant with --tag (not mixed with the defaults)")
     try:
         env_kwargs = parse_env_kwargs(args.env_kwargs)
-    except ValueError as error:
-        parser.error(str(error))
+        if env_kwargs:  # a bad keyword fails here, not in a worker
+            make_env(args.env, env_kwargs).close()
+    except (ValueError, TypeError) as error:
+        parser.error(f"--env-kwarg: {error}")
     if args.overrides:  # a bad override fails here, not in a worker
         apply_overrides(load_settings(args.algo, args.env, args.hyperparams), args.overrides)
     jobs = [

@@ -2,20 +2,20 @@
 
 ``import sb3_hits_envs`` (or ``gym.make("sb3_hits_envs:Platforms-v1")``) registers:
 
-=====================  ===========================================  ====
-id                     entry point                                  T
-=====================  ===========================================  ====
-``Platforms-v1``       ``sb3_hits_envs.platforms:PlatformsEnv``     500
-``PlatformsTime-v1``   ``sb3_hits_envs.platforms:PlatformsTimeEnv`` 500
+=====================  ===================================================  ====
+id                     entry point                                          T
+=====================  ===================================================  ====
+``Platforms-v1``       ``sb3_hits_envs.platforms:PlatformsEnv``             500
+``PlatformsTime-v1``   ``sb3_hits_envs.platforms:PlatformsTimeEnv``         500
 ``PlatformsBox2D-v1``  ``sb3_hits_envs.platforms_box2d:PlatformsBox2DEnv``  500
-``Drawbridge-v1``      ``sb3_hits_envs.drawbridge:DrawbridgeEnv``   1000
-``Tennis2D-v1``        ``sb3_hits_envs.tennis2d:Tennis2DEnv``       500
-``UR5Reacher-v1``      ``sb3_hits_envs.ur5:UR5ReacherEnv``          600
-``PendulumHAC-v1``     ``sb3_hits_envs.pendulum:PendulumHACEnv``    1000
-``AntFourRooms-v1``    ``sb3_hits_envs.ant_four_rooms:AntFourRoomsEnv``  700
-``BallInCup-v1``       ``sb3_hits_envs.ball_in_cup:BallInCupEnv``   1000
-``MomentumGate-v1``    ``sb3_hits_envs.momentum_gate:MomentumGateEnv``  100
-=====================  ===========================================  ====
+``Drawbridge-v1``      ``sb3_hits_envs.drawbridge:DrawbridgeEnv``           1000
+``Tennis2D-v1``        ``sb3_hits_envs.tennis2d:Tennis2DEnv``               500
+``UR5Reacher-v1``      ``sb3_hits_envs.ur5:UR5ReacherEnv``                  600
+``PendulumHAC-v1``     ``sb3_hits_envs.pendulum:PendulumHACEnv``            1000
+``AntFourRooms-v1``    ``sb3_hits_envs.ant_four_rooms:AntFourRoomsEnv``     700
+``BallInCup-v1``       ``sb3_hits_envs.ball_in_cup:BallInCupEnv``           1000
+``MomentumGate-v1``    ``sb3_hits_envs.momentum_gate:MomentumGateEnv``      100
+=====================  ===================================================  ====
 
 ``MomentumGate-v1`` is not from the paper: a one-dimensional timing task (wait, then accelerate through a gate
 while it is open) on which HiTS learns in minutes, used by the quick start and the learning tests.

@@ -457,6 +457,7 @@ class PlatformsTimeEnv(PlatformsEnv):
     [-1, 1]) with threshold ``1.5 · 2 / T``: a subgoal is achieved only within one step of its desired time.
 
     :param render_mode: ``"human"``, ``"rgb_array"`` or ``None``
+    :param original_platform1_velocity: as for :class:`PlatformsEnv`
     """
 
     _OBS_DIM = 14

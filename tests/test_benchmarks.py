@@ -53,8 +53,12 @@ def test_env_kwargs_are_parsed_recorded_and_given_to_the_env() -> None:
     job = {"algo": "hits", "env": "PlatformsBox2D-v1", "seed": 1, "steps": 1000, "eval_every": 500, "eval_episodes": 3}
     command = reproduce.command_of({**job, "tag": "true", "env_kwargs": {"original_platform1_velocity": False}})
     words = shlex.split(command)
-    assert words[-2:] == ["--env-kwarg", "original_platform1_velocity=False"]
+    assert words[-2:] == ["--env-kwarg", "original_platform1_velocity=false"]
     assert reproduce.parse_env_kwargs(words[-1:]) == {"original_platform1_velocity": False}
+    # Values survive the round trip through the recorded command with their types.
+    for value in (None, "yes", "1", 1, 0.5, True):
+        recorded = shlex.split(reproduce.command_of({**job, "tag": "t", "env_kwargs": {"x": value}}))[-1]
+        assert reproduce.parse_env_kwargs([recorded]) == {"x": value}
     # Without env kwargs the algorithms get the id, as before; with them an env made with them.
     assert reproduce.make_env("Platforms-v1") == "Platforms-v1"
     pytest.importorskip("Box2D")

@@ -100,6 +100,25 @@ def test_same_seed_same_episode() -> None:
     np.testing.assert_array_equal(trajectories[0], trajectories[1])
 
 
+def test_reset_after_the_trigger_fired_starts_afresh() -> None:
+    env = PlatformsBox2DEnv()
+    _steps_until_trigger(env)
+    for _ in range(30):  # platform1 is on its way down
+        env.step(np.zeros(1, dtype=np.float32))
+    obs, _ = env.reset(seed=5)
+    assert not env.trigger_active
+    np.testing.assert_allclose(obs["observation"][9:13], [0.25, 0.35, 0.0, 0.0], atol=1e-6)
+    # The episode after it is the one a fresh env gives, trigger and platform1 cycle included.
+    fresh = PlatformsBox2DEnv()
+    fresh_obs, _ = fresh.reset(seed=5)
+    np.testing.assert_array_equal(obs["observation"], fresh_obs["observation"])
+    for _ in range(150):
+        obs, *_ = env.step(np.ones(1, dtype=np.float32))
+        fresh_obs, *_ = fresh.step(np.ones(1, dtype=np.float32))
+        np.testing.assert_array_equal(obs["observation"], fresh_obs["observation"])
+    assert env.trigger_active or obs["observation"][10] != np.float32(0.35)  # the cycle ran in both
+
+
 def test_scripted_controller_solves() -> None:
     env = gym.make("PlatformsBox2D-v1")
     obs, _ = env.reset(seed=0)
