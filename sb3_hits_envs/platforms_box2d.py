@@ -49,6 +49,7 @@ from sb3_hits_envs.platforms import (
     TRIGGER_CENTER,
     TRIGGER_HALF_SIZE,
     PlatformsEnv,
+    platform0_y,
 )
 
 __all__ = ["PlatformsBox2DEnv"]
@@ -69,11 +70,6 @@ def _import_box2d() -> Any:
             '(or `pip install -e ".[envs]"`).'
         ) from error
     return Box2D
-
-
-def elevator_y(time: float) -> float:
-    """Centre height of platform0 (the elevator) at ``time`` seconds."""
-    return -0.4 + 0.25 * math.sin(3.0 * time - 0.8 * math.pi)
 
 
 def elevator_velocity(time: float) -> float:
@@ -143,7 +139,7 @@ class PlatformsBox2DEnv(PlatformsEnv):
         """Place the platforms for the current step and give them their velocities (step 2 of the docstring)."""
         time = self._step_count * DT
         platform0, platform1 = self._platforms
-        platform0.position = (PLATFORM0_X, elevator_y(time))
+        platform0.position = (PLATFORM0_X, platform0_y(self._step_count))
         platform0.linearVelocity = (0.0, elevator_velocity(time))
         y1, vy1 = self._platform1_state()
         platform1.position = (PLATFORM1_X, y1)
