@@ -525,9 +525,11 @@ class HierarchicalAlgorithm(BaseAlgorithm):
                 if len(rows) == 0:
                     continue
                 rows_obs = tensor_obs if len(rows) == n_actions else {k: v[rows] for k, v in tensor_obs.items()}
-                actions[rows] = (
-                    learner.policy._predict(rows_obs, deterministic=mode).cpu().numpy().reshape(len(rows), -1)
-                )
+                if isinstance(learner, FastSAC):
+                    level_actions = learner.act(rows_obs, deterministic=mode)
+                else:
+                    level_actions = learner.policy._predict(rows_obs, deterministic=mode)
+                actions[rows] = level_actions.cpu().numpy().reshape(len(rows), -1)
         if explore:
             stochastic_rows = ~deterministic_mask
             if learner.action_noise is not None and stochastic_rows.any():

@@ -251,6 +251,30 @@ class FastSAC(SAC):
         assert isinstance(observations, dict) and self._feature_keys
         return th.cat([observations[key].float() for key in self._feature_keys], dim=1)
 
+    def _mean_log_std(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """The actor's Gaussian before the tanh: mean and clamped log-std (``Actor.get_action_dist_params``)."""
+        latent = self.actor.latent_pi(features)
+        log_std_layer = cast(nn.Module, self.actor.log_std)  # a layer without gSDE (the direct path's condition)
+        return self.actor.mu(latent), th.clamp(log_std_layer(latent), LOG_STD_MIN, LOG_STD_MAX)
+
+    def act(self, observations: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        """
+        The policy's actions for observations already on the device: ``policy._predict``'s numbers (the same
+        draws from torch's generator) without building a distribution object per call, which costs more than
+        the networks of the small policies acting in rollouts.
+
+        :param observations: a batch of observations as tensors
+        :param deterministic: the mean action instead of a sample
+        :return: actions in the squashed range [-1, 1]
+        """
+        if self._feature_keys is False:
+            return self.policy._predict(observations, deterministic=deterministic)
+        with th.no_grad():
+            mean, log_std = self._mean_log_std(self._features(observations))
+            if deterministic:
+                return th.tanh(mean)
+            return th.tanh(mean + th.empty_like(mean).normal_() * log_std.exp())
+
     def _actor_sample(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
         A reparametrised action of the actor and its log-probability, ``Actor.action_log_prob``'s numbers.
@@ -258,10 +282,7 @@ class FastSAC(SAC):
         :param features: the actor's input features
         :return: actions in [-1, 1] and log-probabilities, shape ``(batch,)``
         """
-        latent = self.actor.latent_pi(features)
-        mean = self.actor.mu(latent)
-        log_std_layer = cast(nn.Module, self.actor.log_std)  # a layer without gSDE (the direct path's condition)
-        log_std = th.clamp(log_std_layer(latent), LOG_STD_MIN, LOG_STD_MAX)
+        mean, log_std = self._mean_log_std(features)
         scale = log_std.exp()
         gaussian = mean + th.empty_like(mean).normal_() * scale  # Normal.rsample
         actions = th.tanh(gaussian)

@@ -340,3 +340,36 @@ def test_direct_path_only_for_parameter_free_features_and_stock_networks() -> No
     assert FastSAC("MlpPolicy", gym.make("Pendulum-v1"))._feature_keys is None
     # An actor that overrides action_log_prob keeps its own computation.
     assert FastSAC(_ShiftedLogProbPolicy, gym.make("Pendulum-v1"))._feature_keys is False
+
+
+@pytest.mark.parametrize(
+    ("env_id", "policy", "kwargs"),
+    [
+        ("MomentumGate-v1", "MultiInputPolicy", {}),
+        ("Pendulum-v1", "MlpPolicy", {}),
+        ("MomentumGate-v1", "MultiInputPolicy", {"use_sde": True}),  # no direct path: SB3's own call
+    ],
+)
+def test_act_draws_the_policys_actions(env_id: str, policy: str, kwargs: dict[str, object]) -> None:
+    env = gym.make(env_id)
+    model = FastSAC(policy, env, policy_kwargs={"net_arch": [16, 16]}, seed=1, **kwargs)  # type: ignore[arg-type]
+    if not kwargs:
+        # Biased to 10, the log-std is clamped to 2 (SB3's LOG_STD_MAX) on both paths.
+        th.nn.init.constant_(model.actor.log_std.bias[:1], 10.0)  # type: ignore[union-attr, index]
+    env.observation_space.seed(0)
+    observations = [env.observation_space.sample() for _ in range(5)]
+    batch = model.policy.obs_to_tensor(
+        {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
+        if isinstance(observations[0], dict)
+        else np.stack(observations)
+    )[0]
+    actions = {}
+    for deterministic in (False, True):
+        th.manual_seed(7)
+        actions[deterministic] = model.act(batch, deterministic=deterministic)
+        th.manual_seed(7)
+        with th.no_grad():
+            expected = model.policy._predict(batch, deterministic=deterministic)
+        assert actions[deterministic].shape == (5, env.action_space.shape[0])  # type: ignore[index]
+        assert th.equal(actions[deterministic], expected)
+    assert not th.allclose(actions[False], actions[True])
