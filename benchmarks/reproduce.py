@@ -58,7 +58,9 @@ PAPER = {
     "UR5Reacher-v1": (1.5e5, {"hits": 1.0, "hac": 1.0, "sac": 1.0}),
     "AntFourRooms-v1": (1.2e6, {"hits": 0.92, "hac": 0.95, "sac": 0.32}),
 }
-PAPER["PlatformsBox2D-v1"] = PAPER["Platforms-v1"]  # the paper's Platforms ran on Box2D
+# The paper's Platforms and Tennis2D ran on Box2D.
+PAPER["PlatformsBox2D-v1"] = PAPER["Platforms-v1"]
+PAPER["Tennis2DBox2D-v1"] = PAPER["Tennis2D-v1"]
 # The original's runtime per seed on one Xeon 8360Y core (SPEC §4), in minutes per 1e5 env steps.
 PAPER_MINUTES_PER_1E5 = {
     "Platforms-v1": 12 * 60 / 50,
@@ -68,6 +70,7 @@ PAPER_MINUTES_PER_1E5 = {
     "AntFourRooms-v1": 1.6 * 60 / 12,
 }
 PAPER_MINUTES_PER_1E5["PlatformsBox2D-v1"] = PAPER_MINUTES_PER_1E5["Platforms-v1"]
+PAPER_MINUTES_PER_1E5["Tennis2DBox2D-v1"] = PAPER_MINUTES_PER_1E5["Tennis2D-v1"]
 
 
 def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> dict[str, Any]:

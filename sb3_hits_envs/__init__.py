@@ -2,25 +2,26 @@
 
 ``import sb3_hits_envs`` (or ``gym.make("sb3_hits_envs:Platforms-v1")``) registers:
 
-=====================  ===================================================  ====
-id                     entry point                                          T
-=====================  ===================================================  ====
-``Platforms-v1``       ``sb3_hits_envs.platforms:PlatformsEnv``             500
-``PlatformsTime-v1``   ``sb3_hits_envs.platforms:PlatformsTimeEnv``         500
-``PlatformsBox2D-v1``  ``sb3_hits_envs.platforms_box2d:PlatformsBox2DEnv``  500
-``Drawbridge-v1``      ``sb3_hits_envs.drawbridge:DrawbridgeEnv``           1000
-``Tennis2D-v1``        ``sb3_hits_envs.tennis2d:Tennis2DEnv``               500
-``UR5Reacher-v1``      ``sb3_hits_envs.ur5:UR5ReacherEnv``                  600
-``PendulumHAC-v1``     ``sb3_hits_envs.pendulum:PendulumHACEnv``            1000
-``AntFourRooms-v1``    ``sb3_hits_envs.ant_four_rooms:AntFourRoomsEnv``     700
-``BallInCup-v1``       ``sb3_hits_envs.ball_in_cup:BallInCupEnv``           1000
-``MomentumGate-v1``    ``sb3_hits_envs.momentum_gate:MomentumGateEnv``      100
-=====================  ===================================================  ====
+=====================  =====================================================  ====
+id                     entry point                                            T
+=====================  =====================================================  ====
+``Platforms-v1``       ``sb3_hits_envs.platforms:PlatformsEnv``               500
+``PlatformsTime-v1``   ``sb3_hits_envs.platforms:PlatformsTimeEnv``           500
+``PlatformsBox2D-v1``  ``sb3_hits_envs.platforms_box2d:PlatformsBox2DEnv``    500
+``Drawbridge-v1``      ``sb3_hits_envs.drawbridge:DrawbridgeEnv``             1000
+``Tennis2D-v1``        ``sb3_hits_envs.tennis2d:Tennis2DEnv``                 500
+``Tennis2DBox2D-v1``   ``sb3_hits_envs.tennis2d_box2d:Tennis2DBox2DEnv``      500
+``UR5Reacher-v1``      ``sb3_hits_envs.ur5:UR5ReacherEnv``                    600
+``PendulumHAC-v1``     ``sb3_hits_envs.pendulum:PendulumHACEnv``              1000
+``AntFourRooms-v1``    ``sb3_hits_envs.ant_four_rooms:AntFourRoomsEnv``       700
+``BallInCup-v1``       ``sb3_hits_envs.ball_in_cup:BallInCupEnv``             1000
+``MomentumGate-v1``    ``sb3_hits_envs.momentum_gate:MomentumGateEnv``        100
+=====================  =====================================================  ====
 
 ``MomentumGate-v1`` is not from the paper: a one-dimensional timing task (wait, then accelerate through a gate
 while it is open) on which HiTS learns in minutes, used by the quick start and the learning tests.
-``PlatformsBox2D-v1`` is Platforms on the paper's physics engine (Box2D, stepped as the original did) beside the
-pymunk ``Platforms-v1``, to compare the two engines.
+``PlatformsBox2D-v1`` and ``Tennis2DBox2D-v1`` are Platforms and Tennis2D on the paper's physics engine (Box2D,
+stepped as the original did) beside the pymunk ``Platforms-v1`` and ``Tennis2D-v1``, to compare the engines.
 """
 
 from gymnasium.envs.registration import WrapperSpec, register, registry
@@ -35,6 +36,7 @@ _ENVS = {
     "PlatformsBox2D-v1": ("platforms_box2d:PlatformsBox2DEnv", 500),
     "Drawbridge-v1": ("drawbridge:DrawbridgeEnv", 1000),
     "Tennis2D-v1": ("tennis2d:Tennis2DEnv", 500),
+    "Tennis2DBox2D-v1": ("tennis2d_box2d:Tennis2DBox2DEnv", 500),
     "UR5Reacher-v1": ("ur5:UR5ReacherEnv", 600),
     "PendulumHAC-v1": ("pendulum:PendulumHACEnv", 1000),
     "AntFourRooms-v1": ("ant_four_rooms:AntFourRoomsEnv", 700),

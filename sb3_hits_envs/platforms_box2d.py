@@ -29,8 +29,8 @@ Needs the ``box2d`` package (``pip install box2d``; part of the ``envs`` extra).
 from __future__ import annotations
 
 import math
-from typing import Any
 
+from sb3_hits_envs._box2d import import_box2d
 from sb3_hits_envs.platforms import (
     ANGULAR_VELOCITY_SCALE,
     BALL_DENSITY,
@@ -61,17 +61,6 @@ BOX2D_FRICTION = 0.2  # Box2D's default on every fixture, as in the original
 TRIGGER_ACTIVE_TIME = 2.0 * math.pi / DT / 2.0
 
 
-def _import_box2d() -> Any:
-    try:
-        import Box2D
-    except ImportError as error:
-        raise ImportError(
-            "PlatformsBox2D-v1 needs the Box2D physics engine: install it with `pip install box2d` "
-            '(or `pip install -e ".[envs]"`).'
-        ) from error
-    return Box2D
-
-
 def elevator_velocity(time: float) -> float:
     """Vertical velocity of the elevator at ``time`` seconds (the analytic derivative)."""
     return 0.75 * math.cos(3.0 * time - 0.8 * math.pi)
@@ -90,7 +79,7 @@ class PlatformsBox2DEnv(PlatformsEnv):
     """
 
     def __init__(self, render_mode: str | None = None, original_platform1_velocity: bool = True) -> None:
-        self._box2d = _import_box2d()
+        self._box2d = import_box2d("PlatformsBox2D-v1")
         self._trigger_elapsed = 0  # τ: steps counted since the trigger last fired; kept after it goes inactive
         super().__init__(render_mode=render_mode, original_platform1_velocity=original_platform1_velocity)
 

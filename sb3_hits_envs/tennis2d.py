@@ -284,6 +284,72 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
             body.velocity = (0.0, 0.0)
             body.angular_velocity = 0.0
 
+    # ------------------------------------------------------------------ engine hooks (pymunk)
+    def _shoot_ball(self, position: tuple[float, float], velocity: tuple[float, float], spin: float) -> None:
+        """Put the ball at the gun with the drawn velocity and spin."""
+        self._ball.position = position
+        self._ball.angle = 0.0
+        self._ball.velocity = velocity
+        self._ball.angular_velocity = spin
+
+    def _advance(self, relative_torques: list[float]) -> None:
+        """
+        Simulate 10 ms: torques, drag, the pymunk substeps and Box2D's damping; ``_on_ball_ground`` counts bounces.
+
+        :param relative_torques: the action, clipped to [-1, 1] per joint
+        """
+        # Torque control as in the original: a motor aiming at an unreachable speed, capped at the wanted torque.
+        for motor, relative, max_torque in zip(self._motors, relative_torques, self.max_torques):
+            motor.max_force = abs(relative) * max_torque
+            motor.rate = -self._MOTOR_SPEED if relative > 0.0 else self._MOTOR_SPEED  # pymunk: rate = w_a - w_b
+        ball = self._ball
+        if not self._ball_out:
+            # Air drag as one velocity change per 10 ms (Box2D applied it as a force for one step).
+            vx, vy = ball.velocity
+            factor = 1.0 - self._drag_per_step * math.hypot(vx, vy)
+            ball.velocity = (vx * factor, vy * factor)
+        space, h = self._space, self._h
+        for _ in range(self.n_substeps):
+            space.step(h)
+        # Box2D's damping v <- v / (1 + dt·c), once per 10 ms step like the original.
+        lin_f, ang_f = self._linear_factor, self._angular_factor
+        for body in self._links:
+            vx, vy = body.velocity
+            body.velocity = (vx * lin_f, vy * lin_f)
+            body.angular_velocity = body.angular_velocity * ang_f
+
+    def _check_ball_in_field(self) -> None:
+        """Take a ball whose centre left the field out of the simulation (its observation stays where it left)."""
+        x, y = self._ball.position
+        if x < self.field_x[0] or x > self.field_x[1]:
+            self._ball_out = True
+            self._frozen_ball_position = (float(x), float(y))
+            self._space.remove(self._ball, self._ball_shape)
+
+    def _link_angles(self) -> tuple[float, float, float]:
+        """World angles of rod 0, rod 1 and the racket."""
+        rod0, rod1, racket = self._links
+        return rod0.angle, rod1.angle, racket.angle
+
+    def _link_angular_velocities(self) -> tuple[float, float, float]:
+        """World angular velocities of rod 0, rod 1 and the racket."""
+        rod0, rod1, racket = self._links
+        return rod0.angular_velocity, rod1.angular_velocity, racket.angular_velocity
+
+    def _ball_state(self) -> tuple[float, float, float, float, float]:
+        """The ball's x, y, vx, vy and spin."""
+        (x, y), (vx, vy) = self._ball.position, self._ball.velocity
+        return x, y, vx, vy, self._ball.angular_velocity
+
+    def _link_corners(self) -> list[list[tuple[float, float]]]:
+        """World corners of the rods' and the racket's simulated shapes."""
+        corners = []
+        for body in self._links:
+            shape = next(iter(body.shapes))
+            world = (body.local_to_world(vertex) for vertex in shape.get_vertices())
+            corners.append([(float(point.x), float(point.y)) for point in world])
+        return corners
+
     # ------------------------------------------------------------------ gymnasium API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -303,10 +369,8 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         speed = rng.normal(*self.gun_speed)
         angle = rng.uniform(*self.gun_angle)
         spin = rng.normal(0.0, self.gun_spin_std)
-        self._ball.position = (self.gun_x, float(height))
-        self._ball.angle = 0.0
-        self._ball.velocity = (-float(speed) * math.cos(angle), float(speed) * math.sin(angle))
-        self._ball.angular_velocity = float(spin)
+        velocity = (-float(speed) * math.cos(angle), float(speed) * math.sin(angle))
+        self._shoot_ball((self.gun_x, float(height)), velocity, float(spin))
         self._desired_goal = np.array([rng.uniform(0.0, 1.0), 1.0, 1.0, 1.0], dtype=np.float32)
         self._n_bounces = 0
         self._bounces_this_step = 0
@@ -326,28 +390,9 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         :return: observation dict, reward (0 success, -1 otherwise), terminated (success), truncated (always False;
             the registered TimeLimit truncates), info with ``is_success``, ``n_bounces``, ``racket_hits``, ``ball_out``
         """
-        action = np.asarray(action, dtype=np.float64)
-        # Torque control as in the original: a motor aiming at an unreachable speed, capped at the wanted torque.
-        for motor, relative, max_torque in zip(self._motors, action, self.max_torques):
-            relative = min(max(float(relative), -1.0), 1.0)
-            motor.max_force = abs(relative) * max_torque
-            motor.rate = -self._MOTOR_SPEED if relative > 0.0 else self._MOTOR_SPEED  # pymunk: rate = w_a - w_b
-        ball = self._ball
-        if not self._ball_out:
-            # Air drag as one velocity change per 10 ms (Box2D applied it as a force for one step).
-            vx, vy = ball.velocity
-            factor = 1.0 - self._drag_per_step * math.hypot(vx, vy)
-            ball.velocity = (vx * factor, vy * factor)
+        relative_torques = [min(max(float(relative), -1.0), 1.0) for relative in np.asarray(action).reshape(3)]
         self._bounces_this_step = 0
-        space, h = self._space, self._h
-        for _ in range(self.n_substeps):
-            space.step(h)
-        # Box2D's damping v <- v / (1 + dt·c), once per 10 ms step like the original.
-        lin_f, ang_f = self._linear_factor, self._angular_factor
-        for body in self._links:
-            vx, vy = body.velocity
-            body.velocity = (vx * lin_f, vy * lin_f)
-            body.angular_velocity = body.angular_velocity * ang_f
+        self._advance(relative_torques)
         self._steps += 1
         self._tick_shown_subgoal()
 
@@ -357,11 +402,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
             self._n_bounces += self._bounces_this_step
             bouncing_second_time = before < 2 <= self._n_bounces
         if not self._ball_out:
-            x = ball.position.x
-            if x < self.field_x[0] or x > self.field_x[1]:
-                self._ball_out = True
-                self._frozen_ball_position = (float(x), float(ball.position.y))
-                space.remove(ball, self._ball_shape)
+            self._check_ball_in_field()
         observation = self._observe(bouncing_second_time)
         is_success = self._is_success(observation["achieved_goal"])
         reward = 0.0 if is_success else -1.0
@@ -371,18 +412,14 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
 
     def _observe(self, bouncing_second_time: bool) -> dict[str, np.ndarray]:
         """Assemble the observation dict from the simulation state (plain floats first: cheaper than NumPy)."""
-        rod0, rod1, racket = self._links
-        a0, a1, a2 = rod0.angle, rod1.angle, racket.angle
-        w0, w1, w2 = rod0.angular_velocity, rod1.angular_velocity, racket.angular_velocity
+        (a0, a1, a2), (w0, w1, w2) = self._link_angles(), self._link_angular_velocities()
         s0, s1, s2 = self._angle_scale_tuple
         inv_w = 1.0 / self.max_angular_velocity
         if self._ball_out:
             x, y = self._frozen_ball_position
             vx = vy = spin = 0.0
         else:
-            x, y = self._ball.position
-            vx, vy = self._ball.velocity
-            spin = self._ball.angular_velocity
+            x, y, vx, vy, spin = self._ball_state()
         bounced_once = 1.0 if self._n_bounces >= 1 else 0.0
         bouncing_now = 1.0 if bouncing_second_time else 0.0
         bounced_twice = 1.0 if self._n_bounces >= 2 else 0.0
@@ -550,10 +587,8 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
                 draw.text((10, 24), f"subgoal due in {time_left:.0f} steps", fill=(40, 110, 255))
 
         # Arm and racket from the simulated bodies.
-        for body, color in zip(self._links, ((200, 200, 200), (200, 200, 200), (204, 0, 0))):
-            shape = next(iter(body.shapes))
-            corners = [to_px(*body.local_to_world(v)) for v in shape.get_vertices()]
-            draw.polygon(corners, fill=color, outline=(60, 60, 60))
+        for corners, color in zip(self._link_corners(), ((200, 200, 200), (200, 200, 200), (204, 0, 0))):
+            draw.polygon([to_px(*corner) for corner in corners], fill=color, outline=(60, 60, 60))
         for x, y in self._joint_points(self._current_joint_angles()):
             r = 0.025 * self._PX_PER_M
             px, py = to_px(x, y)
@@ -563,7 +598,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         if self._ball_out:
             bx, by = self._frozen_ball_position
         else:
-            bx, by = self._ball.position
+            bx, by = self._ball_state()[:2]
         r = self.ball_radius * self._PX_PER_M
         px, py = to_px(bx, by)
         draw.ellipse([px - r, py - r, px + r, py + r], fill=(77, 77, 77), outline=(204, 204, 204))
@@ -571,7 +606,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         return np.asarray(image, dtype=np.uint8)
 
     def _current_joint_angles(self) -> np.ndarray:
-        a0, a1, a2 = (body.angle for body in self._links)
+        a0, a1, a2 = self._link_angles()
         return np.array([a0, a1 - a0, a2 - a1])
 
     def close(self) -> None:

@@ -57,7 +57,7 @@ def test_every_env_has_an_entry(algo: str) -> None:
 def test_entry_builds_a_model(algo: str, env_id: str, tmp_path: pathlib.Path) -> None:
     if env_id == "BallInCup-v1":
         pytest.importorskip("dm_control")
-    if env_id == "PlatformsBox2D-v1":
+    if env_id in ("PlatformsBox2D-v1", "Tennis2DBox2D-v1"):
         pytest.importorskip("Box2D")
     manager = make_manager(algo, env_id, tmp_path)
     model, saved = manager.setup_experiment()

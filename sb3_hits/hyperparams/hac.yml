@@ -97,6 +97,24 @@ Tennis2D-v1:  # not tuned: HiTS's values on Tennis2D-v1
     - {ent_coef: auto, target_entropy: -3.0}
     - {ent_coef: auto}
 
+# Tennis2D on the original's Box2D physics (a twin of Tennis2D-v1 to compare the engines).
+Tennis2DBox2D-v1:  # the values of HAC on Tennis2D-v1
+  n_timesteps: !!float 2e7
+  policy: MultiInputPolicy
+  n_levels: 2
+  subgoal_budget: 8
+  learner_kwargs:
+    learning_rate: 5.68e-4
+    tau: 8.9e-5
+    batch_size: 1024
+    gradient_steps: 0.07
+    learning_starts: 20000
+    gamma: 0.98
+    policy_kwargs: {net_arch: [64, 64, 64]}
+  level_kwargs:
+    - {ent_coef: auto, target_entropy: -3.0}
+    - {ent_coef: auto}
+
 UR5Reacher-v1:  # not tuned: HiTS's values on UR5Reacher-v1
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy

@@ -88,6 +88,22 @@ Tennis2D-v1:
   low_kwargs: {ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
   high_kwargs: {ent_coef: auto, target_entropy: -9.7, gamma: 0.97}
 
+# Tennis2D on the original's Box2D physics (a twin of Tennis2D-v1 to compare the engines).
+Tennis2DBox2D-v1:  # the values of Tennis2D-v1
+  n_timesteps: !!float 2e7
+  policy: MultiInputPolicy
+  subgoal_budget: 8
+  delta_t_cost: 0.0  # the paper's Tennis2D configuration has no Δt cost
+  learner_kwargs:
+    learning_rate: 5.68e-4
+    tau: 8.9e-5
+    batch_size: 1024
+    gradient_steps: 0.07
+    learning_starts: 20000  # not tuned
+    policy_kwargs: {net_arch: [64, 64, 64]}
+  low_kwargs: {ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
+  high_kwargs: {ent_coef: auto, target_entropy: -9.7, gamma: 0.97}
+
 UR5Reacher-v1:
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy

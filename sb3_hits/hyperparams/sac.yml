@@ -79,6 +79,22 @@ Tennis2D-v1:  # not tuned: SB3's SAC defaults with the HiTS network and schedule
   gamma: 0.99
   policy_kwargs: {net_arch: [64, 64, 64]}
 
+# Tennis2D on the original's Box2D physics (a twin of Tennis2D-v1 to compare the engines).
+Tennis2DBox2D-v1:  # the values of Tennis2D-v1
+  n_timesteps: !!float 2e7
+  policy: MultiInputPolicy
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
+  learning_rate: 3.0e-4
+  tau: 0.005
+  ent_coef: auto
+  batch_size: 1024
+  train_freq: 14  # ≈ 0.07 gradient steps per env step
+  gradient_steps: 1
+  learning_starts: 20000
+  gamma: 0.99
+  policy_kwargs: {net_arch: [64, 64, 64]}
+
 UR5Reacher-v1:  # not tuned
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy

@@ -22,7 +22,7 @@ CHEAP_ENVS = [
 def test_every_env_is_registered_with_a_fitting_subgoal_spec(env_id):
     if env_id == "BallInCup-v1":
         pytest.importorskip("dm_control")
-    if env_id == "PlatformsBox2D-v1":
+    if env_id in ("PlatformsBox2D-v1", "Tennis2DBox2D-v1"):
         pytest.importorskip("Box2D")
     env = gym.make(f"sb3_hits_envs:{env_id}")
     observation, _ = env.reset(seed=0)
