@@ -28,12 +28,14 @@ import sb3_hits_envs  # noqa: F401  (registers the env ids)
 ENVS: dict[str, dict[str, Any]] = {
     "Platforms-v1": {},
     "PlatformsTime-v1": {},
+    "PlatformsBox2D-v1": {},
     "Drawbridge-v1": {},
     "UR5Reacher-v1": {},
     "PendulumHAC-v1": {},
     "AntFourRooms-v1": {},
     "BallInCup-v1": {},
     "Tennis2D-v1": {},
+    "Tennis2DBox2D-v1": {},
     "MomentumGate-v1": {},
 }
 

@@ -391,3 +391,25 @@ def test_box2d_moves_the_ball_faster_than_the_clip_it_reports() -> None:
     # friction's μ·g·dt = 0.2·9.8 / 60 = 0.0327 m/s, moves the ball, and only then is the velocity clipped.
     assert box2d["travel_speed"] == pytest.approx(0.9 + 0.2122 - 0.0327, abs=0.01)
     assert pymunk["reported_speed"] == pytest.approx(0.9) and box2d["reported_speed"] == pytest.approx(0.9)
+
+
+def test_tennis_engines_racket_speed_and_held_actions() -> None:
+    pytest.importorskip("Box2D")
+    import tennis_engines
+
+    from sb3_hits_envs.tennis2d import Tennis2DEnv
+
+    env = Tennis2DEnv()
+    env.reset(seed=0)
+    assert tennis_engines.racket_speed(env) == 0.0
+    # The whole arm turning at 1 rad/s about its base (joint velocities 1, 0, 0): the racket's centre, at
+    # (1.010607, 0.717713) in the initial pose, moves at its distance from the base, 0.717791 m/s.
+    for body in env._links:
+        body.angular_velocity = 1.0
+    assert tennis_engines.racket_speed(env) == pytest.approx(0.717791, abs=1e-6)
+    actions = tennis_engines.held_random_actions(seed=0, steps=25, hold=10)
+    assert actions.shape == (25, 3)
+    np.testing.assert_array_equal(actions[:10], np.repeat(actions[:1], 10, axis=0))
+    assert not np.array_equal(actions[9], actions[10])
+    statistics = tennis_engines.run_engine(Tennis2DEnv, episodes=2, hold=10)
+    assert 0.0 <= statistics["hit_rate"] <= 1.0 and statistics["racket_speed_p90"] >= statistics["racket_speed_median"]
