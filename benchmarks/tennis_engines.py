@@ -8,12 +8,13 @@ for ``--episodes`` episodes per engine, one env per engine reset between episode
 * the racket centre's speed (median and 90th percentile over all steps), from the joints' unclipped state;
 * the ball's spin at reset, and for the balls that reach x = 1.3 m before the racket touches them: the step at
   which they do and their vx there, split by spin at reset (the original carried a rolling ball's spin, about
-  ±100 rad/s, into the next episode, which makes the next ball skid less at its first bounce).
+  ±100 rad/s, into the next episode; a ball that rolled away behind the robot leaves about +100 rad/s, which
+  makes the next ball skid less at its first bounce: resets are split at +20 rad/s).
 
 With ``--roboball2d`` (needs the original's physics library, which this project does not depend on:
 ``pip install --no-deps roboball2d==0.1.7``; its physics needs only Box2D and NumPy) it also steps roboball2d's
-``B2World`` from a fresh world beside ``Tennis2DBox2D-v1`` with the same ball and actions and reports the largest
-difference of ball and joint states.
+``B2World`` beside ``Tennis2DBox2D-v1`` (one world and one env through all the episodes, as the original) with the
+same balls and actions and reports the largest difference of ball and joint states and bounce counts.
 
 Usage::
 
@@ -33,7 +34,6 @@ import numpy as np
 from sb3_hits_envs.tennis2d import Tennis2DEnv
 from sb3_hits_envs.tennis2d_box2d import Tennis2DBox2DEnv
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "Tennis2D-v1"
 ARRIVAL_X = 1.3  # m: just in front of the robot's base at x = 1
 FAST_SPIN = 20.0  # rad/s: a carried-over rolling spin, well above the gun's N(0, 5)
 
@@ -45,14 +45,26 @@ ENGINES: dict[str, Callable[[], Tennis2DEnv]] = {
 
 
 def held_random_actions(seed: int, steps: int, hold: int) -> np.ndarray:
-    """Uniform actions in [-1, 1]³, each held for ``hold`` steps."""
+    """
+    Uniform actions in [-1, 1]³, each held for ``hold`` steps.
+
+    :param seed: seed of the actions
+    :param steps: number of actions
+    :param hold: steps each action is held
+    :return: array of shape ``(steps, 3)``
+    """
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1.0, 1.0, size=(math.ceil(steps / hold), 3)).astype(np.float32)
     return np.repeat(actions, hold, axis=0)[:steps]
 
 
 def racket_speed(env: Tennis2DEnv) -> float:
-    """Speed of the racket's centre from the links' state (not the clipped observation)."""
+    """
+    Speed of the racket's centre from the links' state (not the clipped observation).
+
+    :param env: a Tennis2D env (either engine)
+    :return: the speed in m/s
+    """
     absolute, angular = np.asarray(env._link_angles()), np.asarray(env._link_angular_velocities())
     joint_angles = np.diff(absolute, prepend=0.0)
     joint_velocities = np.diff(angular, prepend=0.0)
@@ -60,7 +72,14 @@ def racket_speed(env: Tennis2DEnv) -> float:
 
 
 def run_engine(make_env: Callable[[], Tennis2DEnv], episodes: int, hold: int) -> dict[str, Any]:
-    """Random-policy statistics of one engine over ``episodes`` episodes (seeds 0, 1, …)."""
+    """
+    Random-policy statistics of one engine over ``episodes`` episodes (reset seeds 0, 1, …) of one env.
+
+    :param make_env: builds the env
+    :param episodes: episodes to run
+    :param hold: steps each random action is held
+    :return: the statistics of the table (rates, racket speeds, spins at reset, arrivals by spin)
+    """
     env = make_env()
     hits, successes, speeds, spins = 0, 0, [], []
     arrivals: dict[bool, list[tuple[int, float]]] = {False: [], True: []}
@@ -101,42 +120,58 @@ def _arrival_summary(rows: list[tuple[int, float]]) -> dict[str, float] | None:
 
 
 def roboball2d_difference(episodes: int, hold: int) -> float:
-    """Largest difference of ball and joint states between roboball2d and Tennis2DBox2D-v1 (fresh worlds)."""
+    """
+    Largest difference between roboball2d's ``B2World`` and Tennis2DBox2D-v1 stepped side by side.
+
+    One world and one env live through all the episodes, as in the original (so the spin and the joints' solver
+    state carry over on both); every episode gets the env's ball and the same held random actions. A bounce
+    counted on one side only counts as a difference of 1.
+
+    :param episodes: episodes of 500 steps
+    :param hold: steps each random action is held
+    :return: the largest absolute difference of ball and joint states or bounce counts
+    """
     from roboball2d.ball import BallConfig
     from roboball2d.ball_gun import DefaultBallGun
     from roboball2d.physics import B2World
     from roboball2d.robot import DefaultRobotConfig, DefaultRobotState
 
     class SameBall(DefaultBallGun):
-        def __init__(self, config: Any, position: Any, velocity: Any) -> None:
+        """Shoots the ball the env drew (roboball2d leaves its spin alone, as the env does)."""
+
+        def __init__(self, config: Any, env: Tennis2DBox2DEnv) -> None:
             super().__init__(config)
-            self.ball = (list(position), 0.0, list(velocity), 0.0)
+            self.env = env
 
         def shoot(self) -> Any:
-            return self.ball
+            return list(self.env._ball.position), 0.0, list(self.env._ball.linearVelocity), 0.0
 
+    env = Tennis2DBox2DEnv()
+    robot_config = DefaultRobotConfig()
+    robot_config.linear_damping, robot_config.angular_damping = env.linear_damping, env.angular_damping
+    ball_config = BallConfig()
+    world = B2World(robot_configs=robot_config, ball_configs=[ball_config], visible_area_width=6.0)
+    initial = DefaultRobotState(
+        robot_config=robot_config,
+        generalized_coordinates=list(env.initial_joint_angles),
+        generalized_velocities=[0.0, 0.0, 0.0],
+    )
+    gun = SameBall(ball_config, env)
+    world.reset(initial, [gun])  # the original's env reset once in its constructor
     largest = 0.0
     for episode in range(episodes):
-        env = Tennis2DBox2DEnv()  # a new env's first ball has no spin, as a new roboball2d world's
         env.reset(seed=episode)
-        robot_config = DefaultRobotConfig()
-        robot_config.linear_damping, robot_config.angular_damping = env.linear_damping, env.angular_damping
-        ball_config = BallConfig()
-        world = B2World(robot_configs=robot_config, ball_configs=[ball_config], visible_area_width=6.0)
-        initial = DefaultRobotState(
-            robot_config=robot_config,
-            generalized_coordinates=list(env.initial_joint_angles),
-            generalized_velocities=[0.0, 0.0, 0.0],
-        )
-        gun = SameBall(ball_config, env._ball.position, env._ball.linearVelocity)
         world.reset(initial, [gun])
+        bounces = 0
         for action in held_random_actions(episode, 500, hold):
             env.step(action)
             state = world.step([float(value) for value in action], relative_torques=True)
+            bounces += state.ball_hits_floor is not None
             ball, joints = state.balls[0], state.robots[0].joints
-            theirs = [*ball.position, *ball.linear_velocity, ball.angular_velocity]
+            theirs = [*ball.position, *ball.linear_velocity, ball.angular_velocity, bounces]
             theirs += [joint.angle for joint in joints] + [joint.angular_velocity for joint in joints]
-            ours = [*env._ball_state()] + [joint.angle for joint in env._joints] + [j.speed for j in env._joints]
+            ours = [*env._ball_state(), env._n_bounces]
+            ours += [joint.angle for joint in env._joints] + [joint.speed for joint in env._joints]
             largest = max(largest, float(np.max(np.abs(np.subtract(ours, theirs)))))
     return largest
 
@@ -169,8 +204,9 @@ def to_markdown(
     if difference is not None:
         lines += [
             "",
-            f"roboball2d's `B2World` stepped beside Tennis2DBox2D-v1 from fresh worlds ({difference[0]} episodes of "
-            f"500 steps, same ball and actions): largest difference of ball and joint states {difference[1]:.3g}.",
+            f"roboball2d's `B2World` stepped beside Tennis2DBox2D-v1 ({difference[0]} episodes of 500 steps in one "
+            "world and one env, same balls and actions): largest difference of ball and joint states and bounce "
+            f"counts {difference[1]:.3g}.",
         ]
     return lines
 

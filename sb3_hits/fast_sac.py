@@ -94,6 +94,8 @@ class FastSAC(SAC):
       methods), each batch's observations are turned into features once, not once per network call, and the
       actor's squashed Gaussian is sampled with the same tensor operations as ``torch.distributions.Normal``
       and SB3's tanh correction, without building distribution objects;
+    - on the same direct path, :meth:`act` (the hierarchies' rollouts) samples actions without building
+      distribution objects, with ``policy._predict``'s numbers and random draws;
     - losses are logged from one stacked tensor per call instead of one ``.item()`` per step; squashed critics
       also log ``train/critic_saturated_fraction``, the share of Q-values above -0.01, where the plain gradient
       through the squash is below 1% of the error's.
@@ -267,13 +269,24 @@ class FastSAC(SAC):
         :param deterministic: the mean action instead of a sample
         :return: actions in the squashed range [-1, 1]
         """
-        if self._feature_keys is False:
-            return self.policy._predict(observations, deterministic=deterministic)
         with th.no_grad():
+            if not self._direct_act():
+                return self.policy._predict(observations, deterministic=deterministic)
             mean, log_std = self._mean_log_std(self._features(observations))
             if deterministic:
                 return th.tanh(mean)
             return th.tanh(mean + th.empty_like(mean).normal_() * log_std.exp())
+
+    def _direct_act(self) -> bool:
+        """
+        Whether :meth:`act` may compute the actions itself: the update's direct path, and neither the actor's
+        ``forward`` nor the policy's ``_predict`` overridden (checked per call: a policy can be swapped).
+        """
+        return (
+            self._feature_keys is not False
+            and type(self.actor).forward is Actor.forward
+            and type(self.policy)._predict is SACPolicy._predict
+        )
 
     def _actor_sample(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """

@@ -25,10 +25,14 @@ kept the spin it had at the end of the previous episode: about +100 rad/s after 
 the robot, which makes the next ball skid less at its first bounce and arrive about 15 steps earlier and faster.
 ``original_ball_spin=True`` (the default) keeps that behaviour: the gun's spin is drawn (the random stream is
 unchanged) but the ball starts with the previous episode's last spin (0 in a new env's first episode).
-``False`` gives the ball the drawn spin N(0, 5) as the spec describes. Unlike ``Tennis2D-v1``, a ball leaving the
-field stays in the simulation (as in the original: it rolls on or falls off the ground's end), and
-``info["ball_out"]`` reports that its centre has left x ∈ [-1, 8]. The world is built anew at every reset
-(the original moved the bodies back), so the robot's first step does not depend on the previous episode.
+``False`` gives the ball the drawn spin N(0, 5) as the spec describes.
+
+As in the original, the world is built once: ``reset`` moves the robot back to its initial pose at rest with
+the motors off and shoots the ball, while the joints keep their solver state (warm-start impulses). So an
+episode depends slightly on the ones before it, even for the same ``reset`` seed (and, with the original's spin,
+its ball does too); a new env's episodes are reproducible. Unlike ``Tennis2D-v1``, a ball leaving the field stays
+in the simulation (as in the original: it rolls on or falls off the ground's end) and its bounces are still
+counted; ``info["ball_out"]`` reports that its centre has left x ∈ [-1, 8] during the episode.
 
 Needs the ``box2d`` package (``pip install box2d``; part of the ``envs`` extra).
 """
@@ -68,14 +72,20 @@ class Tennis2DBox2DEnv(Tennis2DEnv):
     def __init__(self, render_mode: str | None = None, original_ball_spin: bool = True) -> None:
         self._box2d = import_box2d("Tennis2DBox2D-v1")
         self.original_ball_spin = bool(original_ball_spin)
-        self._carried_spin = 0.0
         self._ball_left_field = False
         super().__init__(render_mode=render_mode, n_substeps=1)
 
     # ------------------------------------------------------------------ world
     def _build_space(self) -> None:
+        self._ball_left_field = False
         if getattr(self, "_world", None) is not None:
-            self._carried_spin = float(self._ball.angularVelocity)
+            # The original kept its world: bodies are moved back, the joints keep their solver state.
+            self._place_robot_box2d()
+            return
+        self._build_world()
+
+    def _build_world(self) -> None:
+        """Create the Box2D world, the robot built upright and the ball (once, in ``__init__``)."""
         box2d = self._box2d
         world = box2d.b2World(gravity=(0.0, self.gravity), contactListener=_bounce_listener(self))
         self._ground = world.CreateStaticBody(
@@ -129,11 +139,10 @@ class Tennis2DBox2DEnv(Tennis2DEnv):
             bullet=True,
         )
         self._world = world
-        self._ball_left_field = False
         self._place_robot_box2d()
 
     def _place_robot_box2d(self) -> None:
-        """Move the links to the initial joint angles, at rest (what the original's reset did)."""
+        """Move the links to the initial joint angles, at rest, with the motors off (what the original's reset did)."""
         angles = self.initial_joint_angles
         points = self._joint_points(np.asarray(angles))
         absolute = 0.0
@@ -144,6 +153,9 @@ class Tennis2DBox2DEnv(Tennis2DEnv):
             body.angle = absolute
             body.linearVelocity = (0.0, 0.0)
             body.angularVelocity = 0.0
+        for joint in self._joints:
+            joint.maxMotorTorque = 0.0
+            joint.motorSpeed = 0.0
 
     # ------------------------------------------------------------------ engine hooks
     def _shoot_ball(self, position: tuple[float, float], velocity: tuple[float, float], spin: float) -> None:
@@ -151,7 +163,8 @@ class Tennis2DBox2DEnv(Tennis2DEnv):
         ball.position = position
         ball.angle = 0.0
         ball.linearVelocity = velocity
-        ball.angularVelocity = self._carried_spin if self.original_ball_spin else spin
+        if not self.original_ball_spin:
+            ball.angularVelocity = spin  # else it keeps its spin, as the original's gun left it
 
     def _advance(self, relative_torques: list[float]) -> None:
         for joint, relative, max_torque in zip(self._joints, relative_torques, self.max_torques):

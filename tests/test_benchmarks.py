@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 import pytest
+from gymnasium.utils import seeding
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchmarks"))
 
@@ -412,4 +413,12 @@ def test_tennis_engines_racket_speed_and_held_actions() -> None:
     np.testing.assert_array_equal(actions[:10], np.repeat(actions[:1], 10, axis=0))
     assert not np.array_equal(actions[9], actions[10])
     statistics = tennis_engines.run_engine(Tennis2DEnv, episodes=2, hold=10)
-    assert 0.0 <= statistics["hit_rate"] <= 1.0 and statistics["racket_speed_p90"] >= statistics["racket_speed_median"]
+    # The pymunk env applies the gun's spin, N(0, 5) drawn after height, speed and angle: none above 20 here.
+    drawn = []
+    for seed in (0, 1):
+        rng = seeding.np_random(seed)[0]
+        rng.normal(1.2, 0.1), rng.normal(5.4, 0.2), rng.uniform(-0.1 * np.pi, 0.1 * np.pi)
+        drawn.append(abs(rng.normal(0.0, 5.0)))
+    assert statistics["reset_spin_abs_median"] == pytest.approx(float(np.median(drawn)), rel=1e-5)
+    assert statistics["fast_spin_share"] == 0.0
+    assert statistics["racket_speed_p90"] >= statistics["racket_speed_median"] > 0.0

@@ -373,3 +373,24 @@ def test_act_draws_the_policys_actions(env_id: str, policy: str, kwargs: dict[st
         assert actions[deterministic].shape == (5, env.action_space.shape[0])  # type: ignore[index]
         assert th.equal(actions[deterministic], expected)
     assert not th.allclose(actions[False], actions[True])
+
+
+class _MirroredActor(Actor):
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        return -super().forward(obs, deterministic)
+
+
+class _MirroredPolicy(SACMlpPolicy):
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return _MirroredActor(**actor_kwargs).to(self.device)
+
+
+def test_act_keeps_an_actors_own_forward() -> None:
+    model = FastSAC(_MirroredPolicy, gym.make("Pendulum-v1"), policy_kwargs={"net_arch": [16, 16]}, seed=1)
+    assert model._feature_keys is None  # the update's direct path still applies: forward is not used there
+    observations = th.tensor([[0.5, -0.5, 1.0], [1.0, 0.0, -2.0]])
+    actions = model.act(observations, deterministic=True)
+    assert th.equal(actions, model.policy._predict(observations, deterministic=True))
+    mean, _ = model._mean_log_std(observations)
+    assert th.equal(actions, -th.tanh(mean))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pathlib
 import sys
 
 import gymnasium as gym
@@ -87,7 +88,7 @@ def test_without_the_quirk_the_gun_spin_is_drawn_from_the_same_stream() -> None:
     np.testing.assert_array_equal(with_quirk["observation"][6:10], observation["observation"][6:10])
 
 
-def test_one_bounce_per_step_and_none_below_box2ds_restitution_threshold() -> None:
+def test_bounces_counted_and_none_below_box2ds_restitution_threshold() -> None:
     env = Tennis2DBox2DEnv()
     # Dropped from 0.5 m (centre): bounces 1 and 2 counted one step at a time, flag 12 only at the second.
     env.reset(seed=0)
@@ -137,3 +138,22 @@ def test_missing_box2d_names_the_fix(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "Box2D", None)
     with pytest.raises(ImportError, match=r"Tennis2DBox2D-v1 needs the Box2D .*pip install box2d"):
         Tennis2DBox2DEnv()
+
+
+def test_racket_hits_are_counted_and_are_not_bounces() -> None:
+    env = Tennis2DBox2DEnv()
+    env.reset(seed=0)
+    # Straight down onto the racket, whose centre is at (1.010607, 0.717713) in the initial pose.
+    env._ball.position, env._ball.linearVelocity = (1.0, 1.0), (0.0, -2.0)
+    for _ in range(30):
+        *_, info = env.step(_zero())
+    assert info["racket_hits"] == 1 and info["n_bounces"] == 0
+
+
+def test_steps_like_roboball2d_across_episodes() -> None:
+    # The original's physics library, if installed (not a dependency): one world and one env through 3 episodes.
+    pytest.importorskip("roboball2d")
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "benchmarks"))
+    import tennis_engines
+
+    assert tennis_engines.roboball2d_difference(episodes=3, hold=10) == 0.0
