@@ -273,14 +273,21 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
             points.append((x - self.rod_length * math.sin(absolute), y + self.rod_length * math.cos(absolute)))
         return points
 
-    def _place_robot(self, joint_angles: np.ndarray) -> None:
-        """Put the links at the given joint angles, at rest."""
+    def _link_poses(self, joint_angles: np.ndarray) -> list[tuple[tuple[float, float], float]]:
+        """Centre and world angle of rod 0, rod 1 and the racket for the given joint angles (forward kinematics)."""
         points = self._joint_points(joint_angles)
         absolute = np.cumsum(joint_angles)
         offsets = (0.5 * self.rod_length, 0.5 * self.rod_length, 0.5 * self.racket_thickness)
-        for body, (x, y), angle, offset in zip(self._links, points, absolute, offsets):
-            body.angle = float(angle)
-            body.position = (x - offset * math.sin(angle), y + offset * math.cos(angle))
+        return [
+            ((x - offset * math.sin(angle), y + offset * math.cos(angle)), float(angle))
+            for (x, y), angle, offset in zip(points, absolute, offsets)
+        ]
+
+    def _place_robot(self, joint_angles: np.ndarray) -> None:
+        """Put the links at the given joint angles, at rest."""
+        for body, (position, angle) in zip(self._links, self._link_poses(joint_angles)):
+            body.angle = angle
+            body.position = position
             body.velocity = (0.0, 0.0)
             body.angular_velocity = 0.0
 

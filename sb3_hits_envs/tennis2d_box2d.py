@@ -143,14 +143,9 @@ class Tennis2DBox2DEnv(Tennis2DEnv):
 
     def _place_robot_box2d(self) -> None:
         """Move the links to the initial joint angles, at rest, with the motors off (what the original's reset did)."""
-        angles = self.initial_joint_angles
-        points = self._joint_points(np.asarray(angles))
-        absolute = 0.0
-        offsets = (0.5 * self.rod_length, 0.5 * self.rod_length, 0.5 * self.racket_thickness)
-        for body, (x, y), angle, offset in zip(self._links, points, angles, offsets):
-            absolute += angle
-            body.position = (x - offset * math.sin(absolute), y + offset * math.cos(absolute))
-            body.angle = absolute
+        for body, (position, angle) in zip(self._links, self._link_poses(np.asarray(self.initial_joint_angles))):
+            body.position = position
+            body.angle = angle
             body.linearVelocity = (0.0, 0.0)
             body.angularVelocity = 0.0
         for joint in self._joints:
