@@ -6,7 +6,9 @@ Reproduction runs: several seeds of HiTS, HAC, HAC+time or SAC+HER on one env, r
 
 ``run`` trains each seed in its own worker process (one torch thread each), evaluates the deterministic policy
 every ``--eval-every`` steps (success rate and return; hierarchies end episodes at their subgoal budget, as in
-training) and checkpoints after every evaluation: model, replay buffers, evaluation log and RNG states. Started
+training; beside them each CSV row holds training windows: the success rate of the last 100 training episodes
+and, for hierarchies, the share of the last 100 timed subgoals the lower level achieved and their mean Δt) and
+checkpoints after every evaluation: model, replay buffers, evaluation log and RNG states. Started
 again with the same arguments, a run continues where its last checkpoint stopped (the episode that was running
 is lost). Models and RNG states are committed under ``benchmarks/results/<env>/checkpoints/``; replay buffers stay
 in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers and
@@ -17,7 +19,8 @@ overrides one hyperparameter of the file (dotted keys reach nested ones: ``--set
 and needs a ``--tag``. Overrides, ``--learner`` and ``--hyperparams`` shape new runs only: a resumed run goes on
 with the settings saved in its model (and says so if the command asks for others). ``report`` reads every run's
 CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds, ``curves.png``),
-each seed's curve (``seeds.png``, the paper's Fig. S2) and a markdown table; ``overview`` draws every env's main
+each seed's curve (``seeds.png``, the paper's Fig. S2), each hierarchy seed's training subgoal achievement rate
+(``subgoals.png``, for runs that logged it) and a markdown table; ``overview`` draws every env's main
 runs in one figure (``benchmarks/results/overview.png``); ``learners`` compares an algorithm's runs trained with
 FastSAC and with SB3's SAC (``<env>/learners.png`` and ``learners.md``).
 """
@@ -49,6 +52,9 @@ HYPERPARAMS = ROOT / "sb3_hits" / "hyperparams"
 # Envs whose objective is the return (the paper's Drawbridge and Ball in cup); the others report success.
 RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
 CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
+# Training-time windows (the last 100 training episodes / timed subgoals before the evaluation, as SB3's rollout
+# logs): empty in rows written before these columns existed, and the subgoal columns empty for SAC+HER.
+TRAINING_FIELDS = ("train_success_rate", "subgoal_achievement_rate", "mean_delta_t")
 # The paper's Fig. 4 (mean over ~30 seeds; SPEC §4): {env: (steps, {algo: value})}.
 PAPER = {
     "Platforms-v1": (5e6, {"hits": 0.86, "hac": 0.40, "hac_time": 0.03, "sac": 0.0}),
@@ -369,7 +375,7 @@ def run_seed(job: dict[str, Any]) -> str:
         model = make_model(algo, env_id, seed, settings, job.get("learner", "FastSAC"), env_kwargs)
         elapsed = 0.0
         with csv_path.open("w", newline="") as handle:
-            csv.writer(handle).writerow(CSV_FIELDS)
+            csv.writer(handle).writerow(CSV_FIELDS + TRAINING_FIELDS)
         record = {
             **job,
             "command": command_of(job),
@@ -385,7 +391,8 @@ def run_seed(job: dict[str, Any]) -> str:
         elapsed += time.time() - start
         success, mean_return = evaluate(model, env_id, job["eval_episodes"], env_kwargs)
         with csv_path.open("a", newline="") as handle:
-            csv.writer(handle).writerow([model.num_timesteps, success, mean_return, round(elapsed, 1)])
+            row = [model.num_timesteps, success, mean_return, round(elapsed, 1)]
+            csv.writer(handle).writerow(row + training_statistics(model))
         save_checkpoint(model, folder)
         print(
             f"{env_id} {algo} seed {seed}: {model.num_timesteps} steps, success {success:.2f}, "
@@ -507,12 +514,28 @@ def command_of(job: dict[str, Any]) -> str:
     return command + (f" --hyperparams {job['hyperparams']}" if job.get("hyperparams") else "")
 
 
+def training_statistics(model: Any) -> list[float | str]:
+    """The :data:`TRAINING_FIELDS` of a model after a chunk of training (``""`` where it has no such window)."""
+    episodes = model.ep_success_buffer
+    stats = getattr(getattr(model, "_rollout", None), "stats", None)
+
+    def window_mean(values: Any) -> float | str:
+        return round(float(np.mean(values)), 4) if values else ""
+
+    return [
+        window_mean(episodes),
+        window_mean(stats.subgoal_achieved) if stats is not None else "",
+        window_mean(stats.delta_t) if stats is not None else "",
+    ]
+
+
 def _drop_rows_after(csv_path: pathlib.Path, steps: int) -> float:
     """Keep the evaluations up to the checkpoint (a run killed between its evaluation and its save has one more);
-    return the wall-clock seconds trained so far."""
+    return the wall-clock seconds trained so far. Rows from before :data:`TRAINING_FIELDS` existed keep those
+    columns empty."""
     rows = [row for row in csv.DictReader(csv_path.open()) if int(float(row["steps"])) <= steps]
     with csv_path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=CSV_FIELDS)
+        writer = csv.DictWriter(handle, fieldnames=CSV_FIELDS + TRAINING_FIELDS, restval="")
         writer.writeheader()
         writer.writerows(rows)
     return float(rows[-1]["wall_seconds"]) if rows else 0.0
@@ -525,7 +548,10 @@ def read_runs(env_id: str) -> dict[str, dict[int, list[dict[str, float]]]]:
         if not path.with_suffix(".json").exists():
             continue  # not a run of this script (e.g. a critic_saturation.py track)
         algo, seed = path.stem.rsplit("_seed", 1)
-        rows = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(path.open())]
+        rows = [
+            {key: float(value) if value != "" else float("nan") for key, value in row.items()}
+            for row in csv.DictReader(path.open())
+        ]
         if rows:
             runs.setdefault(algo, {})[int(seed)] = rows
     return runs
@@ -549,6 +575,7 @@ def report(env_id: str) -> None:
         raise SystemExit(f"No runs under {RESULTS / env_id}.")
     metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
     plot_seeds(env_id, runs, metric)
+    plot_subgoal_achievement(env_id, runs)
     figure, axis = plt.subplots(figsize=(6.5, 4))
     table = [
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
@@ -749,13 +776,34 @@ def compare_learners(env_id: str, algo: str, tags: list[str] | None = None) -> N
     write_table(table, RESULTS / env_id / "learners.md")
 
 
-def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], metric: str) -> None:
+def plot_subgoal_achievement(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]]) -> None:
+    """Write ``<env>/subgoals.png`` (each hierarchy seed's training subgoal achievement rate) for the runs whose
+    CSVs have that column filled."""
+    with_rows: dict[str, dict[int, list[dict[str, float]]]] = {}
+    for algo, seeds in runs.items():
+        for seed, rows in seeds.items():
+            kept = [row for row in rows if np.isfinite(row.get("subgoal_achievement_rate", np.nan))]
+            if kept:
+                with_rows.setdefault(algo, {})[seed] = kept
+    if with_rows:
+        plot_seeds(env_id, with_rows, "subgoal_achievement_rate", "subgoals.png", "timed subgoals achieved in training")
+
+
+def plot_seeds(
+    env_id: str,
+    runs: dict[str, dict[int, list[dict[str, float]]]],
+    metric: str,
+    file_name: str = "seeds.png",
+    title: str = "individual seeds",
+) -> None:
     """
-    Write ``<env>/seeds.png``: one panel per algorithm with each seed's curve (the paper's Fig. S2 for Platforms).
+    Write ``<env>/<file_name>``: one panel per algorithm with each seed's curve (the paper's Fig. S2 for Platforms).
 
     :param env_id: the env whose runs these are
     :param runs: ``{algo: {seed: evaluation rows}}``
-    :param metric: ``success_rate`` or ``mean_return``
+    :param metric: the CSV column to plot (``success_rate``, ``mean_return``, a training column)
+    :param file_name: the figure's file in the env's results folder
+    :param title: what the figure shows, after the env id
     """
     import matplotlib.pyplot as plt
 
@@ -781,9 +829,9 @@ def plot_seeds(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]], 
         visible = [axes[row, column] for row in range(n_rows) if axes[row, column].get_visible()]
         visible[-1].set_xlabel("env steps")
         visible[-1].xaxis.set_tick_params(labelbottom=True)
-    figure.suptitle(f"{env_id}: individual seeds")
+    figure.suptitle(f"{env_id}: {title}")
     figure.tight_layout()
-    figure.savefig(RESULTS / env_id / "seeds.png", dpi=110)
+    figure.savefig(RESULTS / env_id / file_name, dpi=110)
     plt.close(figure)
 
 

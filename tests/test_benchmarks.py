@@ -179,6 +179,48 @@ def test_a_resumed_run_says_which_of_its_recorded_settings_the_command_cannot_ch
     assert "learner" not in printed and "eval_episodes" not in printed
 
 
+def test_training_statistics_are_the_windows_of_the_last_chunk() -> None:
+    from collections import deque
+    from types import SimpleNamespace
+
+    stats = SimpleNamespace(subgoal_achieved=deque([1.0, 0.0, 0.0]), delta_t=deque([10.0, 20.0, 33.0]))
+    hierarchy = SimpleNamespace(ep_success_buffer=deque([1.0, 0.0, 0.0, 1.0]), _rollout=SimpleNamespace(stats=stats))
+    assert reproduce.training_statistics(hierarchy) == [0.5, 0.3333, 21.0]
+    # SAC+HER has no subgoals; a model that has not finished an episode has no success window.
+    assert reproduce.training_statistics(SimpleNamespace(ep_success_buffer=deque([0.0]))) == [0.0, "", ""]
+    assert reproduce.training_statistics(SimpleNamespace(ep_success_buffer=None)) == ["", "", ""]
+
+
+def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_columns(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path / "results")
+    monkeypatch.setattr(reproduce, "CHECKPOINTS", tmp_path / "checkpoints")
+    job = {
+        "algo": "hits", "env": "MomentumGate-v1", "seed": 0, "steps": 300, "eval_every": 150, "eval_episodes": 1,
+        "tag": "", "overrides": ["learner_kwargs.learning_starts=100"], "hyperparams": None, "learner": "FastSAC",
+    }  # fmt: skip
+    reproduce.run_seed(job)
+    folder, csv_path = reproduce.run_paths("hits", "MomentumGate-v1", 0)
+    assert (folder / "model.zip").exists() and reproduce.buffer_path(folder).exists()
+    # A run recorded before the training columns existed: its old rows keep them empty after the resume.
+    lines = csv_path.read_text().splitlines()
+    assert lines[0].split(",") == list(reproduce.CSV_FIELDS + reproduce.TRAINING_FIELDS)
+    old_rows = [",".join(line.split(",")[:4]) for line in lines[1:]]
+    csv_path.write_text("\n".join([",".join(reproduce.CSV_FIELDS), *old_rows]) + "\n")
+    reproduce.run_seed({**job, "steps": 450})
+    rows = reproduce.read_runs("MomentumGate-v1")["hits"][0]
+    assert [row["steps"] for row in rows] == [150, 300, 450]
+    assert np.isnan(rows[0]["subgoal_achievement_rate"]) and np.isnan(rows[1]["mean_delta_t"])
+    # MomentumGate's episodes are 100 steps: by 450 steps the windows hold episodes and timed subgoals.
+    assert 0.0 <= rows[2]["train_success_rate"] <= 1.0 and 0.0 <= rows[2]["subgoal_achievement_rate"] <= 1.0
+    assert 1.0 <= rows[2]["mean_delta_t"] <= 50.0
+    assert json.loads(csv_path.with_suffix(".json").read_text())["steps"] == 450
+    reproduce.report("MomentumGate-v1")
+    written = sorted(path.name for path in (tmp_path / "results" / "MomentumGate-v1").glob("*.*"))
+    assert written == ["curves.png", "hits_seed0.csv", "hits_seed0.json", "seeds.png", "subgoals.png", "table.md"]
+
+
 def test_mean_curve_lines_runs_up_by_step_not_by_row() -> None:
     seeds = {
         0: [{"steps": 1000.0, "m": 0.0}, {"steps": 2000.0, "m": 1.0}, {"steps": 3000.0, "m": 1.0}],
