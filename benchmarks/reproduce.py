@@ -426,7 +426,7 @@ def set_critic_losses(model: Any, losses: list[str | None] | None) -> None:
             learner.squashed_critic_loss = loss
 
 
-HINDSIGHT_OPTIONS = ("future_pairs", "fractional_time_left")
+HINDSIGHT_OPTIONS = ("future_pairs", "fractional_time_left", "stored_copies")
 
 
 def hindsight_sampling(model: Any) -> list[dict[str, bool]]:

@@ -58,6 +58,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
       future goals, which favours goals close to the episode's end.
     - ``fractional_time_left=True`` (timed goals): a goal ``n`` steps ahead gets a time left of ``n - U(0, 1)``
       instead of exactly ``n``, the values a real-valued Δt gives in the rollouts.
+    - ``stored_copies=True`` samples as a buffer that stores, beside each transition, ``min(k, m)`` hindsight
+      copies (``m``: the future transitions it may take a goal from) and samples its entries uniformly, as the
+      original HiTS and HAC higher levels did: a transition is drawn with weight ``1 + min(k, m)`` and relabeled
+      with probability ``min(k, m) / (1 + min(k, m))``. Transitions without hindsight (testing penalties) weigh 1,
+      so they make up a smaller share of the batches than under SB3's uniform draw (for an episode of 10 timed
+      subgoals with 3 penalties and ``k = 3``: 3/37 instead of 3/13).
     - Transitions added with ``hindsight=False`` (testing penalties) are only ever replayed as they are.
     - ``hindsight_goal_filter`` restricts hindsight goals to achieved goals it accepts (Tennis2D: the ball's
       second bounce).
@@ -78,6 +84,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
     :param future_offset: 0 to include the transition's own next achieved goal (SB3), 1 for strictly later ones
     :param future_pairs: draw (transition, future goal) pairs uniformly per episode (``"future"`` strategy only)
     :param fractional_time_left: relabeled times left ``n - U(0, 1)`` instead of ``n`` (timed goals only)
+    :param stored_copies: draw transitions as a buffer holding ``min(k, m)`` stored hindsight copies of each
+        (``"future"`` strategy only)
     :param goal_reward_fn: ``(next_achieved_goal, desired_goal, actions, segment_steps) -> (rewards, terminals)``
         for relabeled goals (required without ``timed_goals``)
     :param subgoal_achieved_fn: ``(achieved_subgoal, subgoal) -> bool`` (required with ``timed_goals``)
@@ -103,6 +111,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         future_offset: int = 0,
         future_pairs: bool = False,
         fractional_time_left: bool = False,
+        stored_copies: bool = False,
         goal_reward_fn: GoalRewardFn | None = None,
         subgoal_achieved_fn: SubgoalAchievedFn | None = None,
         hindsight_goal_filter: GoalFilterFn | None = None,
@@ -139,6 +148,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             raise ValueError("`future_pairs` draws future goals: use it with the 'future' strategy.")
         if future_pairs and hindsight_goal_filter is not None:
             raise ValueError("`future_pairs` cannot be combined with a `hindsight_goal_filter`; set one of them.")
+        if stored_copies and goal_selection_strategy != GoalSelectionStrategy.FUTURE:
+            raise ValueError("`stored_copies` counts future goals: use it with the 'future' strategy.")
+        if stored_copies and future_pairs:
+            raise ValueError("`stored_copies` and `future_pairs` are two ways of drawing hindsight goals; set one.")
+        if stored_copies and hindsight_goal_filter is not None:
+            raise ValueError("`stored_copies` cannot be combined with a `hindsight_goal_filter`; set one of them.")
         if fractional_time_left and not timed_goals:
             raise ValueError(
                 "`fractional_time_left` relabels the time of timed goals, which only HiTS's lower level has: set it "
@@ -155,6 +170,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self.future_offset = future_offset
         self.future_pairs = future_pairs
         self.fractional_time_left = fractional_time_left
+        self.stored_copies = stored_copies
         self.goal_reward_fn = goal_reward_fn
         self.subgoal_achieved_fn = subgoal_achieved_fn
         self.hindsight_goal_filter = hindsight_goal_filter
@@ -181,6 +197,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         # Buffers pickled before these options existed sampled as with both off: a resumed run keeps doing so.
         state.setdefault("future_pairs", False)
         state.setdefault("fractional_time_left", False)
+        state.setdefault("stored_copies", False)
         super().__setstate__(state)
 
     @property
@@ -312,7 +329,10 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         if n_sampleable == 0:
             raise RuntimeError("Unable to sample before the end of the first episode (or segment) of this level.")
         start = (self.pos + self._n_tail) if self.full else 0
-        batch_indices = (start + np.random.randint(0, n_sampleable, size=batch_size)) % self.buffer_size
+        if self.stored_copies:
+            batch_indices = self._draw_by_stored_copies(start, n_sampleable, batch_size)
+        else:
+            batch_indices = (start + np.random.randint(0, n_sampleable, size=batch_size)) % self.buffer_size
         batch_indices, future_indices, relabel = self._sample_future_indices(batch_indices)
         observations = {key: value[batch_indices, 0].copy() for key, value in self.observations.items()}
         next_observations = {key: value[batch_indices, 0].copy() for key, value in self.next_observations.items()}
@@ -371,6 +391,25 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             for batch in range(n_batches)
         ]
 
+    def hindsight_copies(self, positions: np.ndarray) -> np.ndarray:
+        """
+        Hindsight copies that a buffer storing them would hold of each transition: ``min(k, m)`` with ``m`` the
+        transitions of its episode it may take a goal from, 0 for transitions without hindsight.
+
+        :param positions: buffer positions of stored transitions
+        :return: copies per position
+        """
+        index_in_episode = (positions - self.ep_start[positions, 0]) % self.buffer_size
+        candidates = np.maximum(self.ep_length[positions, 0] - index_in_episode - self.future_offset, 0)
+        return np.where(self.hindsight[positions, 0], np.minimum(self.n_sampled_goal, candidates), 0)
+
+    def _draw_by_stored_copies(self, start: int, n_sampleable: int, batch_size: int) -> np.ndarray:
+        """Buffer positions drawn with weight ``1 + copies`` (the stored entries of a transition)."""
+        positions = (start + np.arange(n_sampleable)) % self.buffer_size
+        cumulative = np.cumsum(1 + self.hindsight_copies(positions))
+        entries = np.random.randint(0, cumulative[-1], size=batch_size)
+        return positions[np.searchsorted(cumulative, entries, side="right")]
+
     def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Choose, for HER's share of the batch, the transition whose achieved goal becomes the new goal.
@@ -382,7 +421,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         episode_start = self.ep_start[batch_indices, 0]
         episode_length = self.ep_length[batch_indices, 0]
         index_in_episode = (batch_indices - episode_start) % self.buffer_size
-        her_share = np.random.uniform(size=len(batch_indices)) < self.her_ratio
+        if self.stored_copies:
+            # Of a transition's 1 + c stored entries, c are hindsight copies.
+            copies = self.hindsight_copies(batch_indices)
+            her_share = np.random.uniform(size=len(batch_indices)) * (1 + copies) >= 1
+        else:
+            her_share = np.random.uniform(size=len(batch_indices)) < self.her_ratio
         if self.future_pairs:
             if self.hindsight_goal_filter is not None:
                 raise ValueError("`future_pairs` cannot be combined with a `hindsight_goal_filter`; set one of them.")

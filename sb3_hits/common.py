@@ -44,6 +44,7 @@ HIERARCHY_LEVEL_KEYS = (
     "goal_selection_strategy",
     "future_pairs",
     "fractional_time_left",
+    "stored_copies",
     "uniform_warmup",
 )
 
@@ -133,7 +134,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         (env steps without training), ``uniform_warmup`` (before ``learning_starts``, act uniformly at random as
         SB3 does (default True) or with the untrained policy, as the original HiTS code), ``n_sampled_goal`` (HER's k),
         ``goal_selection_strategy``, ``future_pairs`` (draw HER's (transition, future goal) pairs uniformly per
-        episode rather than a transition and then one of its goals; default False) and, for timed goals,
+        episode rather than a transition and then one of its goals; default False), ``stored_copies`` (draw
+        transitions as a buffer that stores ``min(k, m)`` hindsight copies of each, ``m`` its future transitions,
+        as the original's higher levels; testing penalties then weigh less; default False) and, for timed goals,
         ``fractional_time_left`` (relabeled times left ``n - U(0, 1)``; default False)
     :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
     :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
@@ -328,7 +331,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             "goal_selection_strategy": hierarchy.get("goal_selection_strategy", "future"),
             **buffer_kwargs,
         }
-        for option in ("future_pairs", "fractional_time_left"):
+        for option in ("future_pairs", "fractional_time_left", "stored_copies"):
             if option in hierarchy:
                 buffer_kwargs[option] = bool(hierarchy[option])
         policy_class = resolve_level_policy(learner_class, self.policy_class, negative_critic)
@@ -451,11 +454,12 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """(Re)attach the reward functions that buffers need for hindsight goals."""
         top_buffer = self.levels[-1].replay_buffer
         assert isinstance(top_buffer, HierarchicalReplayBuffer)
-        if self.hindsight_goal_filter is not None and top_buffer.future_pairs:
-            raise ValueError(
-                "The top level's `future_pairs` cannot be combined with the env's hindsight goal filter: drop "
-                "`future_pairs` from that level's kwargs."
-            )
+        for option in ("future_pairs", "stored_copies"):
+            if self.hindsight_goal_filter is not None and getattr(top_buffer, option):
+                raise ValueError(
+                    f"The top level's `{option}` cannot be combined with the env's hindsight goal filter: drop "
+                    f"`{option}` from that level's kwargs."
+                )
         top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
 
     # ------------------------------------------------------------------ env

@@ -78,8 +78,9 @@ class HiTS(HierarchicalAlgorithm):
     :param high_class: SB3 off-policy class of the higher level (default ``FastSAC``; SAC, TD3, TQC, ...)
     :param low_class: SB3 off-policy class of the lower level (default ``FastSAC``)
     :param high_kwargs: keyword arguments of the higher level's learner, plus ``gradient_steps``,
-        ``learning_starts``, ``uniform_warmup``, ``n_sampled_goal``, ``goal_selection_strategy``, ``future_pairs``
-        (see :class:`HierarchicalAlgorithm`)
+        ``learning_starts``, ``uniform_warmup``, ``n_sampled_goal``, ``goal_selection_strategy``, ``future_pairs``,
+        ``stored_copies`` (``True``: replay batches drawn as the original's buffer held them, with ``min(k, m)``
+        stored hindsight copies per transition; see :class:`HierarchicalAlgorithm`)
     :param low_kwargs: the same for the lower level, plus ``fractional_time_left`` (relabeled times left
         ``n - U(0, 1)``, as in the original; ``future_pairs=True`` and this together give the original's hindsight
         distribution at this level, both off by default: see the README)

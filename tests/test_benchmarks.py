@@ -319,8 +319,8 @@ def test_resumed_runs_keep_the_hindsight_sampling_they_started_with() -> None:
         delta_t_max=50,
         low_kwargs=dict(future_pairs=True, fractional_time_left=True),
     )
-    pairs_and_fractions = {"future_pairs": True, "fractional_time_left": True}
-    both_off = {"future_pairs": False, "fractional_time_left": False}
+    pairs_and_fractions = {"future_pairs": True, "fractional_time_left": True, "stored_copies": False}
+    both_off = {"future_pairs": False, "fractional_time_left": False, "stored_copies": False}
     assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]
     # Records from before the options (and buffers lost on a fresh machine): those runs sampled with both off.
     reproduce.set_hindsight_sampling(hits, None)

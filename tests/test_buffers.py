@@ -357,10 +357,11 @@ def test_fractional_time_left_spans_the_step_before_the_goal_is_due():
 def test_buffers_pickled_before_pair_sampling_keep_sampling_as_they_did():
     buffer = make_timed_buffer(future_pairs=True, fractional_time_left=True)
     state = buffer.__getstate__()
-    del state["future_pairs"], state["fractional_time_left"]
+    del state["future_pairs"], state["fractional_time_left"], state["stored_copies"]
     restored = HierarchicalReplayBuffer.__new__(HierarchicalReplayBuffer)
     restored.__setstate__(state)
     assert restored.future_pairs is False and restored.fractional_time_left is False
+    assert restored.stored_copies is False
 
 
 @pytest.mark.parametrize(
@@ -369,6 +370,9 @@ def test_buffers_pickled_before_pair_sampling_keep_sampling_as_they_did():
         ({"timed_goals": True, "future_pairs": True, "goal_selection_strategy": "final"}, "'future' strategy"),
         ({"future_pairs": True, "hindsight_goal_filter": lambda goals: goals[..., 0] > 0}, "hindsight_goal_filter"),
         ({"fractional_time_left": True}, "timed_goals=False"),
+        ({"stored_copies": True, "goal_selection_strategy": "final"}, "'future' strategy"),
+        ({"stored_copies": True, "future_pairs": True}, "set one"),
+        ({"stored_copies": True, "hindsight_goal_filter": lambda goals: goals[..., 0] > 0}, "hindsight_goal_filter"),
     ],
 )
 def test_pair_sampling_options_refuse_what_they_cannot_do(kwargs, message):
@@ -376,3 +380,51 @@ def test_pair_sampling_options_refuse_what_they_cannot_do(kwargs, message):
     extra = {"delta_t_max": DELTA_T_MAX} if kwargs.get("timed_goals") else {}
     with pytest.raises(ValueError, match=message):
         HierarchicalReplayBuffer(100, space, spaces.Box(-1, 1, shape=(1,)), **extra, **kwargs)
+
+
+def add_higher_level_episode_with_penalties(buffer, n_subgoals=10, penalties=(2, 5, 8)):
+    """An episode of ``n_subgoals`` transitions (achieved goals 1 … n), then one-step testing-penalty episodes."""
+    add_goal_episode(buffer, np.arange(1.0, n_subgoals + 1), goal=50.0)
+    for index in penalties:
+        add_goal_episode(buffer, np.array([-float(index)]), hindsight=False, goal=50.0)
+
+
+def test_stored_copies_are_min_k_and_the_future_transitions():
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, stored_copies=True)
+    add_higher_level_episode_with_penalties(buffer)
+    # Transition i of 10 has 9 - i strictly later ones: min(3, 9 - i); the penalties get none.
+    np.testing.assert_array_equal(buffer.hindsight_copies(np.arange(13)), [3, 3, 3, 3, 3, 3, 3, 2, 1, 0, 0, 0, 0])
+    inclusive = make_goal_buffer(n_sampled_goal=3, future_offset=0, stored_copies=True)
+    add_goal_episode(inclusive, np.array([1.0, 2.0, 3.0]))
+    np.testing.assert_array_equal(inclusive.hindsight_copies(np.arange(3)), [3, 2, 1])
+
+
+@pytest.mark.parametrize("stored_copies", [False, True])
+def test_stored_copies_give_the_original_batch_composition(stored_copies):
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, stored_copies=stored_copies)
+    add_higher_level_episode_with_penalties(buffer)
+    np.random.seed(4)
+    samples = buffer.sample(200_000)
+    achieved = samples.next_observations["achieved_goal"].numpy()[:, 0]
+    goals = samples.observations["desired_goal"].numpy()[:, 0]
+    penalty = achieved < 0
+    relabeled = goals != 50.0
+    assert not np.any(relabeled & penalty)
+    # Stored copies: 37 entries (7 transitions of 4, then 3, 2, 1, and the 3 penalties); 24 of them relabeled.
+    # SB3's draw: 13 transitions uniform, 3/4 of the 9 with a later goal relabeled.
+    expected_penalty, expected_relabeled = (3 / 37, 24 / 37) if stored_copies else (3 / 13, 0.75 * 9 / 13)
+    assert abs(penalty.mean() - expected_penalty) < 0.005
+    assert abs(relabeled.mean() - expected_relabeled) < 0.005
+    if stored_copies:
+        # Transition 8 (one later goal) is drawn 2/37 of the time and relabeled half of those.
+        eighth = achieved == 9.0
+        assert abs(eighth.mean() - 2 / 37) < 0.003 and abs(relabeled[eighth].mean() - 0.5) < 0.02
+        assert np.all(goals[eighth & relabeled] == 10.0)
+
+
+def test_stored_copies_skip_overwritten_episodes():
+    buffer = make_goal_buffer(buffer_size=5, n_sampled_goal=1, stored_copies=True)
+    add_goal_episode(buffer, np.array([1.0, 1.0, 1.0]), goal=5.0)
+    add_goal_episode(buffer, np.array([2.0, 2.0, 2.0]), goal=6.0)  # wraps and cuts the first episode
+    samples = buffer.sample(500)
+    assert set(np.unique(samples.next_observations["observation"].numpy())) == {2.0}

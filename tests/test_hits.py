@@ -415,3 +415,7 @@ def test_hindsight_sampling_options_reach_the_lower_levels_buffer():
         make_static_hits(high_kwargs=dict(fractional_time_left=True))
     with pytest.raises(ValueError, match="hindsight goal filter"):
         make_static_hits(hindsight_goal_filter=lambda goals: goals[..., 0] > 0, high_kwargs=dict(future_pairs=True))
+    assert not high.stored_copies
+    assert make_static_hits(high_kwargs=dict(stored_copies=True)).high.replay_buffer.stored_copies
+    with pytest.raises(ValueError, match="`stored_copies` cannot be combined with the env's hindsight goal filter"):
+        make_static_hits(hindsight_goal_filter=lambda goals: goals[..., 0] > 0, high_kwargs=dict(stored_copies=True))
