@@ -3,7 +3,9 @@ The higher level's squashed critic, Q = log σ(x): where its values sit and what
 
 ``inspect`` reads a run of ``reproduce.py`` (its checkpoint and replay buffers) and splits the higher level's SAC
 targets ``y = r + (1 - done) · γ · (min Q'(s', a') - α log π(a'|s'))`` into the reward, the bootstrapped value and
-the entropy part, on replay samples; it writes ``benchmarks/results/<env>/critic_<run>.md``:
+the entropy part, on replay samples, and gives the make-up of its replay batches (testing penalties, relabeled
+and real goals) under SB3's uniform draw and as the original's buffer of stored hindsight copies drew them
+(``stored_copies``); it writes ``benchmarks/results/<env>/critic_<run>.md``:
 
     python benchmarks/critic_saturation.py inspect --env Platforms-v1 --run hits_seed0
 
@@ -100,6 +102,32 @@ def actor_extremes(learner: Any, n_samples: int) -> str:
     )
 
 
+def batch_composition(buffer: Any, n_samples: int, stored_copies: bool) -> dict[str, float]:
+    """
+    Shares of a level's replay batches that are testing penalties, relabeled (hindsight goal) entries and real-goal
+    entries, drawn as the buffer draws them with ``stored_copies`` set as given (the buffer's own setting is kept).
+
+    :param buffer: a :class:`~sb3_hits.buffers.HierarchicalReplayBuffer`
+    :param n_samples: entries to draw
+    :param stored_copies: draw as a buffer holding ``min(k, m)`` hindsight copies of each transition
+    """
+    own = buffer.stored_copies
+    buffer.stored_copies = stored_copies
+    try:
+        n_sampleable = buffer.n_sampleable
+        start = (buffer.pos + buffer._n_tail) if buffer.full else 0
+        if stored_copies:
+            drawn = buffer._draw_by_stored_copies(start, n_sampleable, n_samples)
+        else:
+            drawn = (start + np.random.randint(0, n_sampleable, size=n_samples)) % buffer.buffer_size  # noqa: NPY002
+        batch_indices, _, relabel = buffer._sample_future_indices(drawn)
+    finally:
+        buffer.stored_copies = own
+    penalties = float(np.mean(~buffer.hindsight[batch_indices, 0]))
+    relabeled = float(np.mean(relabel))
+    return {"testing penalties": penalties, "relabeled": relabeled, "real goal": 1.0 - penalties - relabeled}
+
+
 def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
     """
     Markdown of :func:`target_parts` for the higher level of a saved run.
@@ -148,6 +176,22 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
         "|---|---|---|---|---|",
     ]
     lines += [f"| {index} " + actor_extremes(level, n_samples) for index, level in enumerate(model.levels)]
+    buffer = learner.replay_buffer
+    shares = {stored: batch_composition(buffer, n_samples, stored) for stored in (False, True)}
+    lines += [
+        "",
+        f"The higher level's replay batches ({buffer.n_sampleable:,} stored transitions; the run draws with "
+        f"`stored_copies={buffer.stored_copies}`): SB3's uniform draw against one as the original's buffer, which",
+        "stored min(k, m) hindsight copies beside each transition (`stored_copies=True`):",
+        "",
+        "| draw | testing penalties | relabeled goals | real goals |",
+        "|---|---|---|---|",
+    ]
+    for stored, names in ((False, "uniform over transitions"), (True, "stored copies")):
+        share = shares[stored]
+        lines.append(
+            f"| {names} | {share['testing penalties']:.1%} | {share['relabeled']:.1%} | {share['real goal']:.1%} |"
+        )
     return "\n".join(lines) + "\n"
 
 

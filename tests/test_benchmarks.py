@@ -369,6 +369,36 @@ def test_critic_inspection_splits_the_higher_levels_targets() -> None:
     assert np.all(parts["entropy part -γ·α·log π"][done] == 0) and np.all(parts["bootstrap γ·min Q'"][done] == 0)
 
 
+def test_batch_composition_counts_penalties_under_either_draw() -> None:
+    from gymnasium import spaces
+
+    from sb3_hits.buffers import HierarchicalReplayBuffer
+
+    box = spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)
+    space = spaces.Dict({"observation": box, "achieved_goal": box, "desired_goal": box})
+    buffer = HierarchicalReplayBuffer(
+        100, space, spaces.Box(-1, 1, shape=(1,)), n_sampled_goal=3, future_offset=1,
+        goal_reward_fn=lambda achieved, goal, actions, steps: (-np.ones(len(goal)), np.zeros(len(goal), bool)),
+    )  # fmt: skip
+
+    def add(length: int, hindsight: bool) -> None:
+        column = np.zeros((length, 1), dtype=np.float32)
+        observation = {"observation": column, "achieved_goal": column, "desired_goal": column}
+        buffer.add_episode(observation, observation, column, -np.ones(length), np.arange(length) == length - 1,
+                           hindsight=np.full(length, hindsight))  # fmt: skip
+
+    add(10, True)
+    for _ in range(3):
+        add(1, False)
+    np.random.seed(0)
+    uniform = critic_saturation.batch_composition(buffer, 100_000, stored_copies=False)
+    stored = critic_saturation.batch_composition(buffer, 100_000, stored_copies=True)
+    # Uniform: 3 of 13 are penalties, 3/4 of the 9 with a later goal relabeled; stored copies: 3 and 24 of 37.
+    np.testing.assert_allclose([uniform["testing penalties"], uniform["relabeled"]], [3 / 13, 27 / 52], atol=0.006)
+    np.testing.assert_allclose([stored["testing penalties"], stored["relabeled"]], [3 / 37, 24 / 37], atol=0.006)
+    assert buffer.stored_copies is False  # the buffer's own setting is left as it was
+
+
 def test_actor_extremes_measure_the_original_clamps() -> None:
     import gymnasium as gym
     import torch as th
