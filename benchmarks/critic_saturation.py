@@ -26,13 +26,16 @@ import csv
 import json
 import pathlib
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
 import reproduce
+
+if TYPE_CHECKING:
+    from sb3_hits.buffers import HierarchicalReplayBuffer
 
 TRACK_SAMPLES = 2048
 
@@ -102,25 +105,22 @@ def actor_extremes(learner: Any, n_samples: int) -> str:
     )
 
 
-def batch_composition(buffer: Any, n_samples: int, stored_copies: bool) -> dict[str, float]:
+def batch_composition(buffer: HierarchicalReplayBuffer, n_samples: int, stored_copies: bool) -> dict[str, float]:
     """
     Shares of a level's replay batches that are testing penalties, relabeled (hindsight goal) entries and real-goal
     entries, drawn as the buffer draws them with ``stored_copies`` set as given (the buffer's own setting is kept).
 
-    :param buffer: a :class:`~sb3_hits.buffers.HierarchicalReplayBuffer`
+    :param buffer: the level's replay buffer
     :param n_samples: entries to draw
     :param stored_copies: draw as a buffer holding ``min(k, m)`` hindsight copies of each transition
+    :return: the three shares, summing to 1
     """
+    if stored_copies and (buffer.future_pairs or buffer.hindsight_goal_filter is not None):
+        raise ValueError("A buffer with `future_pairs` or a hindsight goal filter cannot draw with `stored_copies`.")
     own = buffer.stored_copies
     buffer.stored_copies = stored_copies
     try:
-        n_sampleable = buffer.n_sampleable
-        start = (buffer.pos + buffer._n_tail) if buffer.full else 0
-        if stored_copies:
-            drawn = buffer._draw_by_stored_copies(start, n_sampleable, n_samples)
-        else:
-            drawn = (start + np.random.randint(0, n_sampleable, size=n_samples)) % buffer.buffer_size  # noqa: NPY002
-        batch_indices, _, relabel = buffer._sample_future_indices(drawn)
+        batch_indices, _, relabel = buffer._sample_future_indices(buffer.draw_positions(n_samples))
     finally:
         buffer.stored_copies = own
     penalties = float(np.mean(~buffer.hindsight[batch_indices, 0]))
@@ -177,20 +177,23 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
     ]
     lines += [f"| {index} " + actor_extremes(level, n_samples) for index, level in enumerate(model.levels)]
     buffer = learner.replay_buffer
-    shares = {stored: batch_composition(buffer, n_samples, stored) for stored in (False, True)}
+    # Stored copies are not defined beside pair sampling or a goal filter (Tennis2D's top level).
+    draws = [(False, "uniform over transitions")]
+    if not buffer.future_pairs and buffer.hindsight_goal_filter is None:
+        draws.append((True, "stored copies"))
     lines += [
         "",
-        f"The higher level's replay batches ({buffer.n_sampleable:,} stored transitions; the run draws with "
+        f"The higher level's replay batches ({buffer.n_sampleable:,} stored transitions; the run draws with",
         f"`stored_copies={buffer.stored_copies}`): SB3's uniform draw against one as the original's buffer, which",
         "stored min(k, m) hindsight copies beside each transition (`stored_copies=True`):",
         "",
         "| draw | testing penalties | relabeled goals | real goals |",
         "|---|---|---|---|",
     ]
-    for stored, names in ((False, "uniform over transitions"), (True, "stored copies")):
-        share = shares[stored]
+    for stored, name in draws:
+        share = batch_composition(buffer, n_samples, stored)
         lines.append(
-            f"| {names} | {share['testing penalties']:.1%} | {share['relabeled']:.1%} | {share['real goal']:.1%} |"
+            f"| {name} | {share['testing penalties']:.1%} | {share['relabeled']:.1%} | {share['real goal']:.1%} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -38,7 +38,7 @@ import random
 import shlex
 import shutil
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -443,7 +443,7 @@ def set_hindsight_sampling(model: Any, sampling: list[dict[str, bool]] | None) -
 
     :param model: the loaded model
     :param sampling: from the run's record; ``None`` for runs recorded before the options existed, which sampled
-        with both off
+        with all of them off
     """
     learners = learners_of(model)
     for learner, options in zip(learners, sampling if sampling is not None else [{}] * len(learners)):
@@ -515,11 +515,17 @@ def command_of(job: dict[str, Any]) -> str:
 
 
 def training_statistics(model: Any) -> list[float | str]:
-    """The :data:`TRAINING_FIELDS` of a model after a chunk of training (``""`` where it has no such window)."""
+    """
+    The :data:`TRAINING_FIELDS` of a model after a chunk of training. The windows are not saved with a model: the
+    first row after a resume covers the training since the resume only.
+
+    :param model: a hierarchy or an SB3 learner
+    :return: the window means, ``""`` where the model has no such window (SAC+HER's subgoals) or it is empty
+    """
     episodes = model.ep_success_buffer
     stats = getattr(getattr(model, "_rollout", None), "stats", None)
 
-    def window_mean(values: Any) -> float | str:
+    def window_mean(values: Sequence[float] | None) -> float | str:
         return round(float(np.mean(values)), 4) if values else ""
 
     return [
@@ -548,8 +554,9 @@ def read_runs(env_id: str) -> dict[str, dict[int, list[dict[str, float]]]]:
         if not path.with_suffix(".json").exists():
             continue  # not a run of this script (e.g. a critic_saturation.py track)
         algo, seed = path.stem.rsplit("_seed", 1)
+        # Values missing from a row (columns added later, a half-written last line) read as NaN.
         rows = [
-            {key: float(value) if value != "" else float("nan") for key, value in row.items()}
+            {key: float(value) if value not in ("", None) else float("nan") for key, value in row.items() if key}
             for row in csv.DictReader(path.open())
         ]
         if rows:
@@ -777,8 +784,13 @@ def compare_learners(env_id: str, algo: str, tags: list[str] | None = None) -> N
 
 
 def plot_subgoal_achievement(env_id: str, runs: dict[str, dict[int, list[dict[str, float]]]]) -> None:
-    """Write ``<env>/subgoals.png`` (each hierarchy seed's training subgoal achievement rate) for the runs whose
-    CSVs have that column filled."""
+    """
+    Write ``<env>/subgoals.png``: each hierarchy seed's share of subgoals achieved in training, over the rows that
+    logged it (none if no run did).
+
+    :param env_id: the env whose runs these are
+    :param runs: ``{algo: {seed: evaluation rows}}``
+    """
     with_rows: dict[str, dict[int, list[dict[str, float]]]] = {}
     for algo, seeds in runs.items():
         for seed, rows in seeds.items():
@@ -786,7 +798,7 @@ def plot_subgoal_achievement(env_id: str, runs: dict[str, dict[int, list[dict[st
             if kept:
                 with_rows.setdefault(algo, {})[seed] = kept
     if with_rows:
-        plot_seeds(env_id, with_rows, "subgoal_achievement_rate", "subgoals.png", "timed subgoals achieved in training")
+        plot_seeds(env_id, with_rows, "subgoal_achievement_rate", "subgoals.png", "subgoals achieved in training")
 
 
 def plot_seeds(

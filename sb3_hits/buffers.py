@@ -63,7 +63,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
       original HiTS and HAC higher levels did: a transition is drawn with weight ``1 + min(k, m)`` and relabeled
       with probability ``min(k, m) / (1 + min(k, m))``. Transitions without hindsight (testing penalties) weigh 1,
       so they make up a smaller share of the batches than under SB3's uniform draw (for an episode of 10 timed
-      subgoals with 3 penalties and ``k = 3``: 3/37 instead of 3/13).
+      subgoals with 3 penalties, ``k = 3`` and ``future_offset=1``: 3/37 instead of 3/13). A buffer whose
+      ``her_ratio`` is 0 (no hindsight goals) holds no copies.
     - Transitions added with ``hindsight=False`` (testing penalties) are only ever replayed as they are.
     - ``hindsight_goal_filter`` restricts hindsight goals to achieved goals it accepts (Tennis2D: the ball's
       second bounce).
@@ -183,6 +184,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self._current_ep_start = np.zeros(1, dtype=np.int64)
         # Positions right after `pos` that belong to a partly overwritten (so unsampleable) episode.
         self._n_tail = 0
+        # Bounds a transition's stored copies, for the rejection draw of `stored_copies`.
+        self._longest_episode = 0
         self._episode_caches: list[list[tuple[Any, ...]]] = [[] for _ in range(n_envs)]
 
     def __getstate__(self) -> dict[str, Any]:
@@ -194,10 +197,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        # Buffers pickled before these options existed sampled as with both off: a resumed run keeps doing so.
+        # Buffers pickled before these options existed sampled with them off: a resumed run keeps doing so.
         state.setdefault("future_pairs", False)
         state.setdefault("fractional_time_left", False)
         state.setdefault("stored_copies", False)
+        if "_longest_episode" not in state:
+            state["_longest_episode"] = int(state["ep_length"].max(initial=0))
         super().__setstate__(state)
 
     @property
@@ -299,6 +304,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             self.goal_source[positions, 0] = self.hindsight_goal_filter(next_observations["achieved_goal"])
         self.ep_start[positions, 0] = self.pos
         self.ep_length[positions, 0] = length
+        self._longest_episode = max(self._longest_episode, length)
         if self.pos + length >= self.buffer_size:
             self.full = True
         self.pos = (self.pos + length) % self.buffer_size
@@ -325,15 +331,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         :param env: VecNormalize to normalize observations (as in SB3)
         :return: the samples, with hindsight goals, rewards and dones where relabeled
         """
-        n_sampleable = self.n_sampleable
-        if n_sampleable == 0:
-            raise RuntimeError("Unable to sample before the end of the first episode (or segment) of this level.")
-        start = (self.pos + self._n_tail) if self.full else 0
-        if self.stored_copies:
-            batch_indices = self._draw_by_stored_copies(start, n_sampleable, batch_size)
-        else:
-            batch_indices = (start + np.random.randint(0, n_sampleable, size=batch_size)) % self.buffer_size
-        batch_indices, future_indices, relabel = self._sample_future_indices(batch_indices)
+        batch_indices, future_indices, relabel = self._sample_future_indices(self.draw_positions(batch_size))
         observations = {key: value[batch_indices, 0].copy() for key, value in self.observations.items()}
         next_observations = {key: value[batch_indices, 0].copy() for key, value in self.next_observations.items()}
         actions = self.actions[batch_indices, 0]
@@ -391,30 +389,55 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             for batch in range(n_batches)
         ]
 
+    def draw_positions(self, batch_size: int) -> np.ndarray:
+        """
+        The buffer positions of a batch, before hindsight goals are chosen: uniform over the stored transitions,
+        or with ``stored_copies`` weighted by each transition's ``1 + copies``.
+
+        :param batch_size: number of positions
+        :return: buffer positions
+        """
+        n_sampleable = self.n_sampleable
+        if n_sampleable == 0:
+            raise RuntimeError("Unable to sample before the end of the first episode (or segment) of this level.")
+        start = (self.pos + self._n_tail) if self.full else 0
+        if not self.stored_copies:
+            return (start + np.random.randint(0, n_sampleable, size=batch_size)) % self.buffer_size
+        # Rejection draw: uniform positions kept with probability (1 + copies) / bound, the same distribution as
+        # a draw over stored entries, without a pass over the buffer.
+        bound = 1 + min(self._copies_per_transition(), self._longest_episode)
+        drawn = np.empty(batch_size, dtype=np.int64)
+        filled = 0
+        while filled < batch_size:
+            pending = batch_size - filled
+            candidates = (start + np.random.randint(0, n_sampleable, size=pending)) % self.buffer_size
+            kept = candidates[np.random.uniform(size=pending) * bound < 1 + self.hindsight_copies(candidates)]
+            drawn[filled : filled + len(kept)] = kept
+            filled += len(kept)
+        return drawn
+
+    def _copies_per_transition(self) -> int:
+        """HER's k, or 0 where hindsight goals are switched off (``her_ratio`` 0)."""
+        return self.n_sampled_goal if self.her_ratio > 0 else 0
+
     def hindsight_copies(self, positions: np.ndarray) -> np.ndarray:
         """
         Hindsight copies that a buffer storing them would hold of each transition: ``min(k, m)`` with ``m`` the
-        transitions of its episode it may take a goal from, 0 for transitions without hindsight.
+        transitions of its episode it may take a goal from (its later ones, and itself with ``future_offset=0``),
+        0 for transitions without hindsight.
 
         :param positions: buffer positions of stored transitions
         :return: copies per position
         """
         index_in_episode = (positions - self.ep_start[positions, 0]) % self.buffer_size
         candidates = np.maximum(self.ep_length[positions, 0] - index_in_episode - self.future_offset, 0)
-        return np.where(self.hindsight[positions, 0], np.minimum(self.n_sampled_goal, candidates), 0)
-
-    def _draw_by_stored_copies(self, start: int, n_sampleable: int, batch_size: int) -> np.ndarray:
-        """Buffer positions drawn with weight ``1 + copies`` (the stored entries of a transition)."""
-        positions = (start + np.arange(n_sampleable)) % self.buffer_size
-        cumulative = np.cumsum(1 + self.hindsight_copies(positions))
-        entries = np.random.randint(0, cumulative[-1], size=batch_size)
-        return positions[np.searchsorted(cumulative, entries, side="right")]
+        return np.where(self.hindsight[positions, 0], np.minimum(self._copies_per_transition(), candidates), 0)
 
     def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Choose, for HER's share of the batch, the transition whose achieved goal becomes the new goal.
 
-        :param batch_indices: buffer positions drawn uniformly
+        :param batch_indices: buffer positions from :meth:`draw_positions`
         :return: the batch's buffer positions (with ``future_pairs``, relabeled entries may move to another
             transition of the same episode), buffer positions of the goal transitions, and which entries get relabeled
         """

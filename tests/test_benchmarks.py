@@ -7,6 +7,7 @@ import json
 import pathlib
 import shlex
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
@@ -191,6 +192,30 @@ def test_training_statistics_are_the_windows_of_the_last_chunk() -> None:
     assert reproduce.training_statistics(SimpleNamespace(ep_success_buffer=None)) == ["", "", ""]
 
 
+def test_subgoal_figure_keeps_the_rows_and_runs_that_logged_subgoals(monkeypatch: pytest.MonkeyPatch) -> None:
+    plotted: list[tuple[Any, ...]] = []
+    monkeypatch.setattr(reproduce, "plot_seeds", lambda *args: plotted.append(args))
+    nan = float("nan")
+    runs = {
+        "hits": {0: [{"steps": 1.0, "subgoal_achievement_rate": nan}, {"steps": 2.0, "subgoal_achievement_rate": 0.5}]},
+        "sac": {0: [{"steps": 1.0, "subgoal_achievement_rate": nan}]},  # no subgoals: left out
+        "hac": {1: [{"steps": 1.0}]},  # a CSV from before the column: left out
+    }
+    reproduce.plot_subgoal_achievement("Env-v1", runs)
+    assert plotted == [
+        (
+            "Env-v1",
+            {"hits": {0: [{"steps": 2.0, "subgoal_achievement_rate": 0.5}]}},
+            "subgoal_achievement_rate",
+            "subgoals.png",
+            "subgoals achieved in training",
+        )
+    ]
+    plotted.clear()
+    reproduce.plot_subgoal_achievement("Env-v1", {"sac": runs["sac"]})
+    assert plotted == []
+
+
 def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_columns(
     tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -322,11 +347,14 @@ def test_resumed_runs_keep_the_hindsight_sampling_they_started_with() -> None:
     pairs_and_fractions = {"future_pairs": True, "fractional_time_left": True, "stored_copies": False}
     both_off = {"future_pairs": False, "fractional_time_left": False, "stored_copies": False}
     assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]
-    # Records from before the options (and buffers lost on a fresh machine): those runs sampled with both off.
+    # Records from before the options (and buffers lost on a fresh machine): those runs sampled with all off.
     reproduce.set_hindsight_sampling(hits, None)
     assert reproduce.hindsight_sampling(hits) == [both_off, both_off]
     reproduce.set_hindsight_sampling(hits, [pairs_and_fractions, both_off])
     assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]
+    copies = {**both_off, "stored_copies": True}
+    reproduce.set_hindsight_sampling(hits, [pairs_and_fractions, copies])
+    assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, copies] and hits.high.replay_buffer.stored_copies
 
 
 @pytest.mark.parametrize(
@@ -397,6 +425,17 @@ def test_batch_composition_counts_penalties_under_either_draw() -> None:
     np.testing.assert_allclose([uniform["testing penalties"], uniform["relabeled"]], [3 / 13, 27 / 52], atol=0.006)
     np.testing.assert_allclose([stored["testing penalties"], stored["relabeled"]], [3 / 37, 24 / 37], atol=0.006)
     assert buffer.stored_copies is False  # the buffer's own setting is left as it was
+    # Fill the buffer of 100: 8 more episodes (positions 13-92), 3 penalties (93-95), then an episode that wraps
+    # (96-99, 0-5) and cuts the first one, whose rest (6-9) can no longer be drawn.
+    for _ in range(8):
+        add(10, True)
+    for _ in range(3):
+        add(1, False)
+    add(10, True)
+    assert buffer.full and buffer.n_sampleable == 100 - 4
+    stored = critic_saturation.batch_composition(buffer, 200_000, stored_copies=True)
+    # Left: 9 episodes of 34 stored entries each and 6 penalties: 6 of 312 entries.
+    np.testing.assert_allclose(stored["testing penalties"], 6 / 312, atol=0.003)
 
 
 def test_actor_extremes_measure_the_original_clamps() -> None:

@@ -428,3 +428,44 @@ def test_stored_copies_skip_overwritten_episodes():
     add_goal_episode(buffer, np.array([2.0, 2.0, 2.0]), goal=6.0)  # wraps and cuts the first episode
     samples = buffer.sample(500)
     assert set(np.unique(samples.next_observations["observation"].numpy())) == {2.0}
+
+
+def test_stored_copies_count_penalties_out_with_inclusive_goals_too():
+    # HAC's levels take goals from the transition's own next state (future_offset=0): a one-step penalty
+    # episode would have one candidate, but it has no hindsight, so no copies.
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=0, stored_copies=True)
+    add_higher_level_episode_with_penalties(buffer, n_subgoals=4, penalties=(1,))
+    np.testing.assert_array_equal(buffer.hindsight_copies(np.arange(5)), [3, 3, 2, 1, 0])
+
+
+def test_stored_copies_count_within_an_episode_that_wraps_around():
+    buffer = make_goal_buffer(buffer_size=8, n_sampled_goal=3, future_offset=1, stored_copies=True)
+    add_goal_episode(buffer, np.arange(1.0, 6.0), goal=50.0)  # positions 0-4
+    add_goal_episode(buffer, np.arange(11.0, 17.0), goal=50.0)  # positions 5, 6, 7, 0, 1, 2
+    wrapped = np.array([5, 6, 7, 0, 1, 2])
+    np.testing.assert_array_equal(buffer.hindsight_copies(wrapped), [3, 3, 3, 2, 1, 0])
+    # The first episode's rest (positions 3, 4) is cut: never drawn. Entries: 4 + 4 + 4 + 3 + 2 + 1 = 18.
+    np.random.seed(5)
+    drawn = buffer.draw_positions(180_000)
+    shares = np.bincount(drawn, minlength=8) / len(drawn)
+    np.testing.assert_allclose(shares, np.array([3, 2, 1, 0, 0, 4, 4, 4]) / 18, atol=0.004)
+
+
+def test_stored_copies_hold_none_where_hindsight_goals_are_off():
+    # HAC's top level with summed rewards sets her_ratio to 0: no relabeling, with or without stored copies.
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, stored_copies=True)
+    add_higher_level_episode_with_penalties(buffer)
+    buffer.her_ratio = 0.0
+    assert not buffer.hindsight_copies(np.arange(13)).any()
+    samples = buffer.sample(2_000)
+    assert np.all(samples.observations["desired_goal"].numpy() == 50.0)
+
+
+def test_buffers_pickled_before_stored_copies_bound_the_draw_by_their_longest_episode():
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1)
+    add_higher_level_episode_with_penalties(buffer)
+    state = buffer.__getstate__()
+    del state["_longest_episode"]
+    restored = HierarchicalReplayBuffer.__new__(HierarchicalReplayBuffer)
+    restored.__setstate__(state)
+    assert restored._longest_episode == 10
