@@ -115,11 +115,10 @@ def batch_composition(buffer: HierarchicalReplayBuffer, n_samples: int, stored_c
     :param stored_copies: draw as a buffer holding ``min(k, m)`` hindsight copies of each transition
     :return: the three shares, summing to 1
     """
-    if stored_copies and (buffer.future_pairs or buffer.hindsight_goal_filter is not None):
-        raise ValueError("A buffer with `future_pairs` or a hindsight goal filter cannot draw with `stored_copies`.")
     own = buffer.stored_copies
     buffer.stored_copies = stored_copies
     try:
+        buffer.check_sampling_options()
         batch_indices, _, relabel = buffer._sample_future_indices(buffer.draw_positions(n_samples))
     finally:
         buffer.stored_copies = own
@@ -177,10 +176,6 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
     ]
     lines += [f"| {index} " + actor_extremes(level, n_samples) for index, level in enumerate(model.levels)]
     buffer = learner.replay_buffer
-    # Stored copies are not defined beside pair sampling or a goal filter (Tennis2D's top level).
-    draws = [(False, "uniform over transitions")]
-    if not buffer.future_pairs and buffer.hindsight_goal_filter is None:
-        draws.append((True, "stored copies"))
     lines += [
         "",
         f"The higher level's replay batches ({buffer.n_sampleable:,} stored transitions; the run draws with",
@@ -190,8 +185,11 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
         "| draw | testing penalties | relabeled goals | real goals |",
         "|---|---|---|---|",
     ]
-    for stored, name in draws:
-        share = batch_composition(buffer, n_samples, stored)
+    for stored, name in ((False, "uniform over transitions"), (True, "stored copies")):
+        try:
+            share = batch_composition(buffer, n_samples, stored)
+        except ValueError:
+            continue  # no stored copies beside pair sampling or a goal filter (Tennis2D's top level)
         lines.append(
             f"| {name} | {share['testing penalties']:.1%} | {share['relabeled']:.1%} | {share['real goal']:.1%} |"
         )

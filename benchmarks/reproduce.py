@@ -426,13 +426,12 @@ def set_critic_losses(model: Any, losses: list[str | None] | None) -> None:
             learner.squashed_critic_loss = loss
 
 
-HINDSIGHT_OPTIONS = ("future_pairs", "fractional_time_left", "stored_copies")
-
-
 def hindsight_sampling(model: Any) -> list[dict[str, bool]]:
     """Per learner, how its replay buffer draws hindsight goals (the options of ``HierarchicalReplayBuffer``)."""
+    from sb3_hits.buffers import SAMPLING_OPTIONS
+
     return [
-        {option: bool(getattr(learner.replay_buffer, option, False)) for option in HINDSIGHT_OPTIONS}
+        {option: bool(getattr(learner.replay_buffer, option, False)) for option in SAMPLING_OPTIONS}
         for learner in learners_of(model)
     ]
 
@@ -445,9 +444,11 @@ def set_hindsight_sampling(model: Any, sampling: list[dict[str, bool]] | None) -
     :param sampling: from the run's record; ``None`` for runs recorded before the options existed, which sampled
         with all of them off
     """
+    from sb3_hits.buffers import SAMPLING_OPTIONS
+
     learners = learners_of(model)
     for learner, options in zip(learners, sampling if sampling is not None else [{}] * len(learners)):
-        for option in HINDSIGHT_OPTIONS:
+        for option in SAMPLING_OPTIONS:
             if hasattr(learner.replay_buffer, option):
                 setattr(learner.replay_buffer, option, bool(options.get(option, False)))
 

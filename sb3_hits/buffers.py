@@ -25,6 +25,8 @@ GoalFilterFn = Callable[[np.ndarray], np.ndarray]
 _FILTERED_GOAL_DRAWS = 8
 
 TIME_LEFT_KEY = "time_left"
+# Options of how a buffer draws its batches and hindsight goals (all off: SB3's HER).
+SAMPLING_OPTIONS = ("future_pairs", "fractional_time_left", "stored_copies")
 
 
 def stack_observations(observations: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -145,21 +147,6 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
                 raise ValueError(f"Timed-goal relabeling needs a '{TIME_LEFT_KEY}' observation key.")
         if future_offset not in (0, 1):
             raise ValueError(f"`future_offset` must be 0 or 1, got {future_offset}.")
-        if future_pairs and goal_selection_strategy != GoalSelectionStrategy.FUTURE:
-            raise ValueError("`future_pairs` draws future goals: use it with the 'future' strategy.")
-        if future_pairs and hindsight_goal_filter is not None:
-            raise ValueError("`future_pairs` cannot be combined with a `hindsight_goal_filter`; set one of them.")
-        if stored_copies and goal_selection_strategy != GoalSelectionStrategy.FUTURE:
-            raise ValueError("`stored_copies` counts future goals: use it with the 'future' strategy.")
-        if stored_copies and future_pairs:
-            raise ValueError("`stored_copies` and `future_pairs` are two ways of drawing hindsight goals; set one.")
-        if stored_copies and hindsight_goal_filter is not None:
-            raise ValueError("`stored_copies` cannot be combined with a `hindsight_goal_filter`; set one of them.")
-        if fractional_time_left and not timed_goals:
-            raise ValueError(
-                "`fractional_time_left` relabels the time of timed goals, which only HiTS's lower level has: set it "
-                "in `low_kwargs` (this buffer has `timed_goals=False`)."
-            )
         if n_sampled_goal < 0:
             raise ValueError(
                 f"n_sampled_goal (HER's k, hindsight goals per transition) must be 0 or more, got {n_sampled_goal}."
@@ -175,6 +162,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self.goal_reward_fn = goal_reward_fn
         self.subgoal_achieved_fn = subgoal_achieved_fn
         self.hindsight_goal_filter = hindsight_goal_filter
+        self.check_sampling_options()
         self.n_feeding_envs = n_envs
         self.goal_source = np.ones((self.buffer_size, 1), dtype=bool)
         self.hindsight = np.zeros((self.buffer_size, 1), dtype=bool)
@@ -187,6 +175,29 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         # Bounds a transition's stored copies, for the rejection draw of `stored_copies`.
         self._longest_episode = 0
         self._episode_caches: list[list[tuple[Any, ...]]] = [[] for _ in range(n_envs)]
+
+    def check_sampling_options(self) -> None:
+        """
+        Refuse combinations of the sampling options that define no draw; called by the constructor, and again by
+        a hierarchy once it attaches the env's hindsight goal filter.
+        """
+        for option in ("future_pairs", "stored_copies"):
+            if not getattr(self, option):
+                continue
+            if self.goal_selection_strategy != GoalSelectionStrategy.FUTURE:
+                raise ValueError(f"`{option}` draws future goals: use it with the 'future' strategy.")
+            if self.hindsight_goal_filter is not None:
+                raise ValueError(
+                    f"`{option}` cannot be combined with the env's hindsight goal filter (`hindsight_goal_filter`): "
+                    f"drop `{option}` from that level's kwargs."
+                )
+        if self.stored_copies and self.future_pairs:
+            raise ValueError("`stored_copies` and `future_pairs` are two ways of drawing hindsight goals; set one.")
+        if self.fractional_time_left and not self.timed_goals:
+            raise ValueError(
+                "`fractional_time_left` relabels the time of timed goals, which only HiTS's lower level has: set it "
+                "in `low_kwargs` (this buffer has `timed_goals=False`)."
+            )
 
     def __getstate__(self) -> dict[str, Any]:
         state = super().__getstate__()
@@ -430,8 +441,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         :return: copies per position
         """
         index_in_episode = (positions - self.ep_start[positions, 0]) % self.buffer_size
-        candidates = np.maximum(self.ep_length[positions, 0] - index_in_episode - self.future_offset, 0)
-        return np.where(self.hindsight[positions, 0], np.minimum(self._copies_per_transition(), candidates), 0)
+        return self._copies(index_in_episode, self.ep_length[positions, 0], self.hindsight[positions, 0])
+
+    def _copies(self, index_in_episode: np.ndarray, episode_length: np.ndarray, hindsight: np.ndarray) -> np.ndarray:
+        """:meth:`hindsight_copies` from the transitions' indices, episode lengths and hindsight flags."""
+        candidates = np.maximum(episode_length - index_in_episode - self.future_offset, 0)
+        return np.where(hindsight, np.minimum(self._copies_per_transition(), candidates), 0)
 
     def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
@@ -446,13 +461,11 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         index_in_episode = (batch_indices - episode_start) % self.buffer_size
         if self.stored_copies:
             # Of a transition's 1 + c stored entries, c are hindsight copies.
-            copies = self.hindsight_copies(batch_indices)
+            copies = self._copies(index_in_episode, episode_length, self.hindsight[batch_indices, 0])
             her_share = np.random.uniform(size=len(batch_indices)) * (1 + copies) >= 1
         else:
             her_share = np.random.uniform(size=len(batch_indices)) < self.her_ratio
         if self.future_pairs:
-            if self.hindsight_goal_filter is not None:
-                raise ValueError("`future_pairs` cannot be combined with a `hindsight_goal_filter`; set one of them.")
             transition, chosen, has_candidate = self._draw_future_pairs(index_in_episode, episode_length)
             moved = (episode_start + transition) % self.buffer_size
             # Whether a pair is relabeled depends on its transition only (testing penalties never are), so the

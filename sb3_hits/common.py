@@ -28,7 +28,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_hits.buffers import GoalFilterFn, HierarchicalReplayBuffer
+from sb3_hits.buffers import SAMPLING_OPTIONS, GoalFilterFn, HierarchicalReplayBuffer
 from sb3_hits.fast_sac import FastSAC
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
@@ -42,9 +42,7 @@ HIERARCHY_LEVEL_KEYS = (
     "learning_starts",
     "n_sampled_goal",
     "goal_selection_strategy",
-    "future_pairs",
-    "fractional_time_left",
-    "stored_copies",
+    *SAMPLING_OPTIONS,
     "uniform_warmup",
 )
 
@@ -331,7 +329,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             "goal_selection_strategy": hierarchy.get("goal_selection_strategy", "future"),
             **buffer_kwargs,
         }
-        for option in ("future_pairs", "fractional_time_left", "stored_copies"):
+        for option in SAMPLING_OPTIONS:
             if option in hierarchy:
                 buffer_kwargs[option] = bool(hierarchy[option])
         policy_class = resolve_level_policy(learner_class, self.policy_class, negative_critic)
@@ -454,13 +452,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """(Re)attach the reward functions that buffers need for hindsight goals."""
         top_buffer = self.levels[-1].replay_buffer
         assert isinstance(top_buffer, HierarchicalReplayBuffer)
-        for option in ("future_pairs", "stored_copies"):
-            if self.hindsight_goal_filter is not None and getattr(top_buffer, option):
-                raise ValueError(
-                    f"The top level's `{option}` cannot be combined with the env's hindsight goal filter: drop "
-                    f"`{option}` from that level's kwargs."
-                )
         top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
+        top_buffer.check_sampling_options()
 
     # ------------------------------------------------------------------ env
     @staticmethod
