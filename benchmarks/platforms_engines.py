@@ -12,6 +12,10 @@ launch phases (the controller's one timing choice) and with Gaussian noise added
   faster than the clip it then reports;
 * the full-force launches from the start (one per waiting time 0 … 129 steps) that ride the elevator up.
 
+With ``--original`` (needs the original env's package, which this project does not depend on: ``pip install --no-deps
+dyn_rl_benchmarks==1.0.3``) it also steps the original's ``PlatformsEnv`` beside PlatformsBox2D-v1 under the
+scripted controller's actions and reports the largest difference of their observations and rewards.
+
 With ``--runs``, it also evaluates trained HiTS models of ``benchmarks/results/<env>/checkpoints/<run>/`` on each
 engine (deterministic and sampled, ``--episodes`` episodes from env seed 100 on): a policy that depends on the
 details of one engine's contacts fails on the other.
@@ -25,8 +29,12 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import pathlib
-from collections.abc import Callable
+import sys
+import types
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -72,6 +80,94 @@ def run_episode(env: PlatformsEnv, launch_phase: float, noise: float, seed: int)
         if terminated:
             return True, step + 1, on_platform1, largest_gap
     return False, 500, on_platform1, largest_gap
+
+
+@contextlib.contextmanager
+def _gym_for_original() -> Iterator[None]:
+    """
+    Let the original env's module import: it subclasses gym 0.21's ``GoalEnv`` and uses its spaces, which newer
+    gym releases no longer have. For the import only, ``gym`` is a stand-in built on Gymnasium.
+    """
+    import gymnasium
+    from gymnasium.utils import seeding
+
+    gym = types.ModuleType("gym")
+    gym.GoalEnv, gym.Env, gym.spaces = gymnasium.Env, gymnasium.Env, gymnasium.spaces  # type: ignore[attr-defined]
+    utils = types.ModuleType("gym.utils")
+    utils.seeding = seeding  # type: ignore[attr-defined]
+    envs, registration = types.ModuleType("gym.envs"), types.ModuleType("gym.envs.registration")
+    registration.register = lambda *args, **kwargs: None  # type: ignore[attr-defined]
+    stand_ins = {"gym": gym, "gym.spaces": gymnasium.spaces, "gym.utils": utils, "gym.envs": envs}
+    stand_ins["gym.envs.registration"] = registration
+    saved = {name: sys.modules.get(name) for name in stand_ins}
+    sys.modules.update(stand_ins)
+    try:
+        yield
+    finally:
+        for name, module in saved.items():
+            if module is None:
+                sys.modules.pop(name, None)
+            else:
+                sys.modules[name] = module
+
+
+def _original_observation(obs: dict[str, Any]) -> np.ndarray:
+    parts = obs["observation"]
+    keys = ("position", "velocity", "ang_vel", "platform0", "platform1")
+    return np.concatenate([np.asarray(parts[key], dtype=np.float64) for key in keys])
+
+
+def original_difference(phases: np.ndarray, noise: float, seeds: int) -> dict[str, float]:
+    """
+    Step the original's ``PlatformsEnv`` beside PlatformsBox2D-v1 with the scripted controller's noisy actions.
+
+    One original env lives through all the episodes, as in its training (its reset moves the ball back but keeps
+    the Box2D world); the twin gets the original's goal. Observations are compared from the first step on: after
+    a reset the original still shows the platforms where the last episode left them.
+
+    :param phases: the controller's launch phases (rad)
+    :param noise: standard deviation of the Gaussian noise added to every action
+    :param seeds: env and noise seeds per phase
+    :return: episodes; those whose observations agree to 1e-4 at every step; the largest observation difference;
+        the steps whose rewards differ; episodes solved by both, by the original only and by the twin only
+    """
+    with _gym_for_original():
+        from dyn_rl_benchmarks.envs.platforms_env import PlatformsEnv as OriginalPlatformsEnv
+    original = OriginalPlatformsEnv()
+    twin = PlatformsBox2DEnv()
+    episode_differences, mismatched_steps, solved = [], 0, {(True, True): 0, (True, False): 0, (False, True): 0}
+    for phase in phases:
+        for seed in range(seeds):
+            rng = np.random.default_rng(seed)
+            original_obs = original.reset()
+            obs, _ = twin.reset(seed=seed)
+            twin._goal = np.asarray(original_obs["desired_goal"], dtype=np.float32)
+            controller = ScriptedController(launch_phase=float(phase))
+            largest, original_solved, twin_solved = 0.0, False, False
+            for _ in range(500):
+                action = np.clip(controller(obs) + noise * rng.standard_normal(1), -1.0, 1.0).astype(np.float32)
+                if not original_solved:
+                    original_obs, original_reward, _, _ = original.step(action.astype(np.float64))
+                    original_solved = original_reward == 0.0
+                if not twin_solved:
+                    obs, reward, twin_solved, _, _ = twin.step(action)
+                difference = np.abs(_original_observation(original_obs) - np.asarray(obs["observation"]))
+                largest = max(largest, float(difference.max()))
+                mismatched_steps += original_reward != reward
+                if original_solved and twin_solved:
+                    break
+            episode_differences.append(largest)
+            if original_solved or twin_solved:
+                solved[(original_solved, twin_solved)] += 1
+    return {
+        "episodes": len(episode_differences),
+        "agreeing": sum(difference < 1e-4 for difference in episode_differences),
+        "largest": max(episode_differences),
+        "mismatched_steps": mismatched_steps,
+        "solved_both": solved[(True, True)],
+        "solved_original_only": solved[(True, False)],
+        "solved_twin_only": solved[(False, True)],
+    }
 
 
 def ground_motion(env: PlatformsEnv) -> dict[str, object]:
@@ -191,6 +287,7 @@ def to_markdown(
     command: str,
     run_rows: list[dict[str, object]],
     motions: dict[str, dict[str, object]] | None = None,
+    original: dict[str, float] | None = None,
 ) -> str:
     lines = [
         "# Platforms: pymunk against the original's Box2D physics, under the scripted controller",
@@ -206,6 +303,20 @@ def to_markdown(
         )
     if motions:
         lines += motion_to_markdown(motions)
+    if original is not None:
+        lines += [
+            "",
+            "## PlatformsBox2D-v1 beside the original env",
+            "",
+            f"The original's `PlatformsEnv` (dyn_rl_benchmarks 1.0.3) stepped beside PlatformsBox2D-v1, "
+            f"{original['episodes']} episodes of the scripted controller (each launch phase, noise σ = "
+            f"{original['noise']}, {original['seeds']} seeds per phase, the same actions on both). In "
+            f"{original['agreeing']} of {original['episodes']} episodes the observations agree to 1e-4 at every "
+            f"step; the largest difference over all is {original['largest']:.2g} (a chaotic contact can grow a "
+            f"rounding difference). Episodes solved by both: {original['solved_both']}, by the original only: "
+            f"{original['solved_original_only']}, by the twin only: {original['solved_twin_only']}; steps whose "
+            f"rewards differ: {original['mismatched_steps']}.",
+        ]
     if run_rows:
         lines += runs_to_markdown(run_rows)
     lines += ["", "Produced by:", "", f"    {command}", ""]
@@ -221,18 +332,27 @@ def main() -> None:
         "--runs", nargs="*", default=[], help="trained runs as <env>/<run>, e.g. Platforms-v1/hits_seed0"
     )
     parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per run, engine and policy")
+    parser.add_argument("--original", action="store_true", help="also step the original env beside the Box2D twin")
     parser.add_argument("--output", type=pathlib.Path, default=None, help="write the markdown table here")
     args = parser.parse_args()
-    rows = measure(np.linspace(0.5, 3.5, args.phases), args.noises, args.seeds)
+    phases = np.linspace(0.5, 3.5, args.phases)
+    original = None
+    if args.original:
+        # The middle noise level: the controller still solves about half of the episodes on Box2D.
+        noise = args.noises[len(args.noises) // 2]
+        original = {"noise": noise, "seeds": args.seeds, **original_difference(phases, noise, args.seeds)}
+        print(original, flush=True)
+    rows = measure(phases, args.noises, args.seeds)
     motions = {name: ground_motion(make()) for name, make in ENGINES.items()}
     run_rows = evaluate_runs(args.runs, args.episodes)
     command = (
         f"python benchmarks/platforms_engines.py --phases {args.phases} --noises "
         f"{' '.join(str(n) for n in args.noises)} --seeds {args.seeds}"
+        + (" --original" if args.original else "")
         + (f" --runs {' '.join(args.runs)} --episodes {args.episodes}" if args.runs else "")
         + (f" --output {args.output}" if args.output else "")
     )
-    table = to_markdown(rows, command, run_rows, motions)
+    table = to_markdown(rows, command, run_rows, motions, original)
     print(table)
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

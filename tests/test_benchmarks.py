@@ -7,6 +7,7 @@ import json
 import pathlib
 import shlex
 import sys
+import textwrap
 from typing import Any
 
 import numpy as np
@@ -489,6 +490,81 @@ def test_engine_comparison_runs_the_script_on_every_engine() -> None:
         [],
     )
     assert "| e | 0.3 | 4 | 0.50 | 0.75 | 350 | 0.012 |" in table and "Produced by" in table
+
+
+def _write_stand_in_original(root: pathlib.Path, force_scale: float) -> None:
+    """A package named as the original's env module, holding PlatformsBox2D-v1 behind the original's old-gym API."""
+    package = root / "dyn_rl_benchmarks" / "envs"
+    package.mkdir(parents=True)
+    (root / "dyn_rl_benchmarks" / "__init__.py").write_text("")
+    (package / "__init__.py").write_text("")
+    (package / "platforms_env.py").write_text(
+        textwrap.dedent(
+            f"""
+            import gym  # the stand-in installed by _gym_for_original
+            import numpy as np
+            from sb3_hits_envs.platforms_box2d import PlatformsBox2DEnv
+
+            assert hasattr(gym, "GoalEnv") and hasattr(gym.spaces, "Box")
+
+
+            class PlatformsEnv:
+                def __init__(self):
+                    self.env = PlatformsBox2DEnv()
+                    self.episode = 0
+
+                def _split(self, obs):
+                    o = np.asarray(obs["observation"], dtype=np.float64)
+                    parts = {{"position": o[:2], "velocity": o[2:4], "ang_vel": o[4:5]}}
+                    parts.update(platform0=o[5:9], platform1=o[9:13])
+                    return {{"observation": parts, "desired_goal": obs["desired_goal"]}}
+
+                def reset(self):
+                    obs, _ = self.env.reset(seed=self.episode)
+                    self.episode += 1
+                    return self._split(obs)
+
+                def step(self, action):
+                    obs, reward, terminated, truncated, info = self.env.step({force_scale} * np.asarray(action))
+                    return self._split(obs), reward, terminated, info
+            """
+        )
+    )
+
+
+@pytest.mark.parametrize("force_scale", [1.0, 0.9])
+def test_original_env_comparison(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch, force_scale: float) -> None:
+    pytest.importorskip("Box2D")
+    import platforms_engines
+
+    _write_stand_in_original(tmp_path, force_scale)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    gym_before = sys.modules.get("gym")
+    try:
+        result = platforms_engines.original_difference(np.array([2.0, 3.4]), noise=0.0, seeds=2)
+    finally:  # each parametrisation imports its own stand-in
+        for name in [name for name in sys.modules if name.startswith("dyn_rl_benchmarks")]:
+            del sys.modules[name]
+    assert sys.modules.get("gym") is gym_before  # the stand-in is gone after the import
+    assert result["episodes"] == 4
+    if force_scale == 1.0:
+        # The same env on both sides: every observation and reward agrees; launch phase 2.0 solves, 3.4 does not.
+        assert result == {
+            "episodes": 4,
+            "agreeing": 4,
+            "largest": 0.0,
+            "mismatched_steps": 0,
+            "solved_both": 2,
+            "solved_original_only": 0,
+            "solved_twin_only": 0,
+        }
+    else:
+        # A 10% weaker force on the "original" side shows up in every episode's observations.
+        assert result["agreeing"] == 0 and result["largest"] > 0.01
+    table = platforms_engines.to_markdown(
+        [], "python benchmarks/platforms_engines.py --original", [], None, {"noise": 0.0, "seeds": 2, **result}
+    )
+    assert f"In {result['agreeing']} of 4 episodes the observations agree to 1e-4" in table
 
 
 def test_box2d_moves_the_ball_faster_than_the_clip_it_reports() -> None:
