@@ -133,6 +133,7 @@ def original_difference(phases: np.ndarray, noise: float, seeds: int) -> dict[st
     """
     with _gym_for_original():
         from dyn_rl_benchmarks.envs.platforms_env import PlatformsEnv as OriginalPlatformsEnv
+    np.random.seed(0)  # noqa: NPY002 (the original draws its goals from NumPy's global generator)
     original = OriginalPlatformsEnv()
     twin = PlatformsBox2DEnv()
     episode_differences, mismatched_steps, solved = [], 0, {(True, True): 0, (True, False): 0, (False, True): 0}

@@ -588,15 +588,17 @@ def report(env_id: str) -> None:
     table = [
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
         "",
-        "| algo | seeds | learner | steps reached (per seed) | mean ± std at the last common evaluation | "
-        "mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) | the original's |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| algo | seeds | learner | steps reached (per seed) | first success (per seed) | mean ± std at the last "
+        "common evaluation | mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) "
+        "| the original's |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for algo, seeds in sorted(runs.items()):
         steps, mean, std = mean_curve(seeds, metric)
         axis.plot(steps, mean, label=f"{algo} ({len(seeds)} seeds)")
         axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
         reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
+        first = ", ".join(first_success(rows) for rows in seeds.values())
         per_1e5 = ", ".join(f"{rows[-1]['wall_seconds'] / rows[-1]['steps'] * 1e5 / 60:.1f}" for rows in seeds.values())
         learners = ", ".join(run_learner(env_id, algo, seed) for seed in seeds)
         recent = ", ".join(f"{np.mean([row[metric] for row in rows[-5:]]):.3f}" for rows in seeds.values())
@@ -607,7 +609,8 @@ def report(env_id: str) -> None:
         known = base_algo == "hits" and env_id in PAPER_MINUTES_PER_1E5
         original = f"{PAPER_MINUTES_PER_1E5[env_id]:.1f} min" if known else "–"
         table.append(
-            f"| {algo} | {len(seeds)} | {learners} | {reached} | {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
+            f"| {algo} | {len(seeds)} | {learners} | {reached} | {first} "
+            f"| {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
             f"| {recent} | {paper} | {per_1e5} min | {original} |"
         )
     commands = sorted(json.loads(path.read_text())["command"] for path in (RESULTS / env_id).glob("*_seed*.json"))
@@ -626,6 +629,12 @@ def report(env_id: str) -> None:
     table += [f"    {command}" for command in commands]
     save_curves(figure, axis, metric, env_id, RESULTS / env_id / "curves.png")
     write_table(table, RESULTS / env_id / "table.md")
+
+
+def first_success(rows: list[dict[str, float]]) -> str:
+    """The steps of a run's first evaluation with a success (``–`` if none): when a hard task was first solved."""
+    solved = [row["steps"] for row in rows if row["success_rate"] > 0]
+    return f"{int(solved[0]):,}" if solved else "–"
 
 
 def save_curves(figure: Any, axis: Any, metric: str, title: str, path: pathlib.Path) -> None:

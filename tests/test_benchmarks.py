@@ -247,6 +247,13 @@ def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_co
     assert written == ["curves.png", "hits_seed0.csv", "hits_seed0.json", "seeds.png", "subgoals.png", "table.md"]
 
 
+def test_first_success_is_the_first_evaluation_with_a_success() -> None:
+    rows = [{"steps": 20000.0, "success_rate": 0.0}, {"steps": 40000.0, "success_rate": 0.1}]
+    rows.append({"steps": 60000.0, "success_rate": 0.0})
+    assert reproduce.first_success(rows) == "40,000"
+    assert reproduce.first_success(rows[:1]) == "–"
+
+
 def test_mean_curve_lines_runs_up_by_step_not_by_row() -> None:
     seeds = {
         0: [{"steps": 1000.0, "m": 0.0}, {"steps": 2000.0, "m": 1.0}, {"steps": 3000.0, "m": 1.0}],
