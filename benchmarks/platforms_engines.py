@@ -12,9 +12,12 @@ launch phases (the controller's one timing choice) and with Gaussian noise added
   faster than the clip it then reports;
 * the full-force launches from the start (one per waiting time 0 … 129 steps) that ride the elevator up.
 
-With ``--original`` (needs the original env's package, which this project does not depend on: ``pip install --no-deps
-dyn_rl_benchmarks==1.0.3``) it also steps the original's ``PlatformsEnv`` beside PlatformsBox2D-v1 under the
-scripted controller's actions and reports the largest difference of their observations and rewards.
+With ``--original`` (needs the original env's package and the physics library its package imports, neither of which
+this project depends on: ``pip install --no-deps dyn_rl_benchmarks==1.0.3 roboball2d==0.1.7``) it also steps the
+original's ``PlatformsEnv`` beside PlatformsBox2D-v1 under the scripted controller's actions (noise
+``--original-noise``), once with one original env through all episodes (as it was trained) and once with a new one
+per episode, and counts the episodes whose observations agree, the steps whose rewards differ and the episodes
+each solves.
 
 With ``--runs``, it also evaluates trained HiTS models of ``benchmarks/results/<env>/checkpoints/<run>/`` on each
 engine (deterministic and sampled, ``--episodes`` episodes from env seed 100 on): a policy that depends on the
@@ -22,7 +25,7 @@ details of one engine's contacts fails on the other.
 
 Usage::
 
-    python benchmarks/platforms_engines.py --runs Platforms-v1/hits-released_seed0 \
+    python benchmarks/platforms_engines.py --original --runs Platforms-v1/hits-released_seed0 \
         --output benchmarks/results/Platforms-v1/engines.md
 """
 
@@ -30,11 +33,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.metadata
 import pathlib
 import sys
 import types
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -49,6 +53,14 @@ ENGINES: dict[str, Callable[[], PlatformsEnv]] = {
     "Box2D, original platform1 velocity (PlatformsBox2D-v1)": PlatformsBox2DEnv,
     "Box2D, true platform1 velocity": lambda: PlatformsBox2DEnv(original_platform1_velocity=False),
 }
+
+
+def _as_twin_observation(original_obs: dict[str, Any]) -> dict[str, Any]:
+    return {"observation": _original_observation(original_obs), "desired_goal": original_obs["desired_goal"]}
+
+
+def _noisy_action(controller: ScriptedController, obs: dict[str, Any], noise: float, rng: Any) -> np.ndarray:
+    return np.clip(controller(obs) + noise * rng.standard_normal(1), -1.0, 1.0).astype(np.float32)
 
 
 def run_episode(env: PlatformsEnv, launch_phase: float, noise: float, seed: int) -> tuple[bool, int, bool, float]:
@@ -66,8 +78,7 @@ def run_episode(env: PlatformsEnv, launch_phase: float, noise: float, seed: int)
     controller = ScriptedController(launch_phase=launch_phase)
     on_platform1, largest_gap = False, 0.0
     for step in range(500):
-        action = np.clip(controller(obs) + noise * rng.standard_normal(1), -1.0, 1.0).astype(np.float32)
-        obs, _, terminated, _, _ = env.step(action)
+        obs, _, terminated, _, _ = env.step(_noisy_action(controller, obs, noise, rng))
         o = obs["observation"]
         ball_x, ball_y, platform1_y = float(o[0]), float(o[1]), float(o[10])
         above_platform1 = 0.0 <= ball_x <= 0.5 and ball_y > platform1_y
@@ -80,6 +91,13 @@ def run_episode(env: PlatformsEnv, launch_phase: float, noise: float, seed: int)
         if terminated:
             return True, step + 1, on_platform1, largest_gap
     return False, 500, on_platform1, largest_gap
+
+
+def _package_version(name: str) -> str:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return "(version unknown)"
 
 
 @contextlib.contextmanager
@@ -111,63 +129,107 @@ def _gym_for_original() -> Iterator[None]:
                 sys.modules[name] = module
 
 
+class OriginalComparison(TypedDict):
+    """How far the original env and PlatformsBox2D-v1 agree over a set of scripted episodes."""
+
+    episodes: int
+    agreeing: int  # episodes whose observations agree to 1e-4 at every step both envs ran
+    largest: float  # the largest observation difference over all episodes
+    mismatched_steps: int  # steps (both envs running) whose rewards differ
+    solved_same_step: int
+    solved_different_steps: int
+    solved_original_only: int
+    solved_twin_only: int
+
+
 def _original_observation(obs: dict[str, Any]) -> np.ndarray:
     parts = obs["observation"]
     keys = ("position", "velocity", "ang_vel", "platform0", "platform1")
     return np.concatenate([np.asarray(parts[key], dtype=np.float64) for key in keys])
 
 
-def original_difference(phases: np.ndarray, noise: float, seeds: int) -> dict[str, float]:
+def _compare_episode(
+    original: Any, twin: PlatformsBox2DEnv, phase: float, noise: float, seed: int
+) -> tuple[float, int, int | None, int | None]:
+    """
+    One scripted episode on both envs with the same actions; the twin gets the original's goal.
+
+    The twin's observations drive the controller (the original's, once the twin has solved); each env runs until
+    it solves or 500 steps have passed, and observations and rewards are compared while both run.
+
+    :return: the largest observation difference, the steps whose rewards differ, and the step at which the
+        original and the twin solved (``None``: not solved)
+    """
+    rng = np.random.default_rng(seed)
+    original_obs = original.reset()
+    obs, _ = twin.reset(seed=seed)
+    twin._goal = np.asarray(original_obs["desired_goal"], dtype=np.float32)
+    obs["desired_goal"] = twin._goal.copy()
+    controller = ScriptedController(launch_phase=phase)
+    largest, mismatches = 0.0, 0
+    original_solved_at: int | None = None
+    twin_solved_at: int | None = None
+    for step in range(500):
+        original_running, twin_running = original_solved_at is None, twin_solved_at is None
+        if not (original_running or twin_running):
+            break
+        acting_obs = obs
+        if not twin_running:
+            acting_obs = {
+                "observation": _original_observation(original_obs),
+                "desired_goal": original_obs["desired_goal"],
+            }
+        action = _noisy_action(controller, acting_obs, noise, rng)
+        if original_running:
+            original_obs, original_reward, _, _ = original.step(action.astype(np.float64))
+            original_solved_at = step if original_reward == 0.0 else None
+        if twin_running:
+            obs, reward, terminated, _, _ = twin.step(action)
+            twin_solved_at = step if terminated else None
+        if original_running and twin_running:
+            difference = np.abs(_original_observation(original_obs) - np.asarray(obs["observation"]))
+            largest = max(largest, float(difference.max()))
+            mismatches += original_reward != reward
+    return largest, mismatches, original_solved_at, twin_solved_at
+
+
+def original_difference(phases: np.ndarray, noise: float, seeds: int, one_world: bool = True) -> OriginalComparison:
     """
     Step the original's ``PlatformsEnv`` beside PlatformsBox2D-v1 with the scripted controller's noisy actions.
 
-    One original env lives through all the episodes, as in its training (its reset moves the ball back but keeps
-    the Box2D world); the twin gets the original's goal. Observations are compared from the first step on: after
-    a reset the original still shows the platforms where the last episode left them.
+    Observations are compared from the first step on: after a reset the original still shows the platforms where
+    the last episode left them.
 
     :param phases: the controller's launch phases (rad)
     :param noise: standard deviation of the Gaussian noise added to every action
     :param seeds: env and noise seeds per phase
-    :return: episodes; those whose observations agree to 1e-4 at every step; the largest observation difference;
-        the steps whose rewards differ; episodes solved by both, by the original only and by the twin only
+    :param one_world: one original env through all the episodes, as in its training (its reset moves the ball back
+        but keeps the Box2D world), or a new one per episode (a new world, as the twin builds in every reset)
+    :return: the comparison's counts
     """
     with _gym_for_original():
         from dyn_rl_benchmarks.envs.platforms_env import PlatformsEnv as OriginalPlatformsEnv
-    np.random.seed(0)  # noqa: NPY002 (the original draws its goals from NumPy's global generator)
-    original = OriginalPlatformsEnv()
-    twin = PlatformsBox2DEnv()
-    episode_differences, mismatched_steps, solved = [], 0, {(True, True): 0, (True, False): 0, (False, True): 0}
-    for phase in phases:
-        for seed in range(seeds):
-            rng = np.random.default_rng(seed)
-            original_obs = original.reset()
-            obs, _ = twin.reset(seed=seed)
-            twin._goal = np.asarray(original_obs["desired_goal"], dtype=np.float32)
-            controller = ScriptedController(launch_phase=float(phase))
-            largest, original_solved, twin_solved = 0.0, False, False
-            for _ in range(500):
-                action = np.clip(controller(obs) + noise * rng.standard_normal(1), -1.0, 1.0).astype(np.float32)
-                if not original_solved:
-                    original_obs, original_reward, _, _ = original.step(action.astype(np.float64))
-                    original_solved = original_reward == 0.0
-                if not twin_solved:
-                    obs, reward, twin_solved, _, _ = twin.step(action)
-                difference = np.abs(_original_observation(original_obs) - np.asarray(obs["observation"]))
-                largest = max(largest, float(difference.max()))
-                mismatched_steps += original_reward != reward
-                if original_solved and twin_solved:
-                    break
-            episode_differences.append(largest)
-            if original_solved or twin_solved:
-                solved[(original_solved, twin_solved)] += 1
+    global_state = np.random.get_state()  # noqa: NPY002 (the original draws its goals from NumPy's global generator)
+    np.random.seed(0)  # noqa: NPY002
+    try:
+        original, twin = OriginalPlatformsEnv(), PlatformsBox2DEnv()
+        episodes = []
+        for phase in phases:
+            for seed in range(seeds):
+                original = original if one_world else OriginalPlatformsEnv()
+                episodes.append(_compare_episode(original, twin, float(phase), noise, seed))
+    finally:
+        np.random.set_state(global_state)  # noqa: NPY002
+    solved = [(original_at, twin_at) for _, _, original_at, twin_at in episodes]
     return {
-        "episodes": len(episode_differences),
-        "agreeing": sum(difference < 1e-4 for difference in episode_differences),
-        "largest": max(episode_differences),
-        "mismatched_steps": mismatched_steps,
-        "solved_both": solved[(True, True)],
-        "solved_original_only": solved[(True, False)],
-        "solved_twin_only": solved[(False, True)],
+        "episodes": len(episodes),
+        "agreeing": sum(largest < 1e-4 for largest, *_ in episodes),
+        "largest": max((largest for largest, *_ in episodes), default=0.0),
+        "mismatched_steps": sum(mismatches for _, mismatches, *_ in episodes),
+        "solved_same_step": sum(a is not None and a == b for a, b in solved),
+        "solved_different_steps": sum(a is not None and b is not None and a != b for a, b in solved),
+        "solved_original_only": sum(a is not None and b is None for a, b in solved),
+        "solved_twin_only": sum(a is None and b is not None for a, b in solved),
     }
 
 
@@ -283,12 +345,36 @@ def motion_to_markdown(motions: dict[str, dict[str, object]]) -> list[str]:
     return lines
 
 
+def original_to_markdown(original: dict[str, Any]) -> str:
+    """
+    The comparison with the original env as a paragraph.
+
+    :param original: ``version``, ``noise``, ``seeds`` and the :class:`OriginalComparison` of each way of running
+        the original (``one world``, ``a new world per episode``)
+    """
+    text = (
+        f"The original's `PlatformsEnv` (dyn_rl_benchmarks {original['version']}) stepped beside PlatformsBox2D-v1 "
+        f"with the same actions: the scripted controller at each launch phase, noise σ = {original['noise']}, "
+        f"{original['seeds']} seeds per phase."
+    )
+    for name in ("one world", "a new world per episode"):
+        counts: OriginalComparison = original[name]
+        text += (
+            f" With {name} for the original: observations agree to 1e-4 at every step in {counts['agreeing']} of "
+            f"{counts['episodes']} episodes (largest difference {counts['largest']:.2g}); solved at the same step "
+            f"{counts['solved_same_step']}, at different steps {counts['solved_different_steps']}, by the original "
+            f"only {counts['solved_original_only']}, by the twin only {counts['solved_twin_only']}; steps whose "
+            f"rewards differ: {counts['mismatched_steps']}."
+        )
+    return text
+
+
 def to_markdown(
     rows: list[dict[str, object]],
     command: str,
     run_rows: list[dict[str, object]],
     motions: dict[str, dict[str, object]] | None = None,
-    original: dict[str, float] | None = None,
+    original: dict[str, Any] | None = None,
 ) -> str:
     lines = [
         "# Platforms: pymunk against the original's Box2D physics, under the scripted controller",
@@ -304,20 +390,8 @@ def to_markdown(
         )
     if motions:
         lines += motion_to_markdown(motions)
-    if original is not None:
-        lines += [
-            "",
-            "## PlatformsBox2D-v1 beside the original env",
-            "",
-            f"The original's `PlatformsEnv` (dyn_rl_benchmarks 1.0.3) stepped beside PlatformsBox2D-v1, "
-            f"{original['episodes']} episodes of the scripted controller (each launch phase, noise σ = "
-            f"{original['noise']}, {original['seeds']} seeds per phase, the same actions on both). In "
-            f"{original['agreeing']} of {original['episodes']} episodes the observations agree to 1e-4 at every "
-            f"step; the largest difference over all is {original['largest']:.2g} (a chaotic contact can grow a "
-            f"rounding difference). Episodes solved by both: {original['solved_both']}, by the original only: "
-            f"{original['solved_original_only']}, by the twin only: {original['solved_twin_only']}; steps whose "
-            f"rewards differ: {original['mismatched_steps']}.",
-        ]
+    if original:
+        lines += ["", "## PlatformsBox2D-v1 beside the original env", "", original_to_markdown(original)]
     if run_rows:
         lines += runs_to_markdown(run_rows)
     lines += ["", "Produced by:", "", f"    {command}", ""]
@@ -334,22 +408,23 @@ def main() -> None:
     )
     parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per run, engine and policy")
     parser.add_argument("--original", action="store_true", help="also step the original env beside the Box2D twin")
+    parser.add_argument("--original-noise", type=float, default=0.3, help="action noise σ of that comparison")
     parser.add_argument("--output", type=pathlib.Path, default=None, help="write the markdown table here")
     args = parser.parse_args()
     phases = np.linspace(0.5, 3.5, args.phases)
     original = None
     if args.original:
-        # The middle noise level: the controller still solves about half of the episodes on Box2D.
-        noise = args.noises[len(args.noises) // 2]
-        original = {"noise": noise, "seeds": args.seeds, **original_difference(phases, noise, args.seeds)}
-        print(original, flush=True)
+        original = {"version": _package_version("dyn_rl_benchmarks"), "noise": args.original_noise, "seeds": args.seeds}
+        for name, one_world in (("one world", True), ("a new world per episode", False)):
+            original[name] = original_difference(phases, args.original_noise, args.seeds, one_world)
+            print(name, original[name], flush=True)
     rows = measure(phases, args.noises, args.seeds)
     motions = {name: ground_motion(make()) for name, make in ENGINES.items()}
     run_rows = evaluate_runs(args.runs, args.episodes)
     command = (
         f"python benchmarks/platforms_engines.py --phases {args.phases} --noises "
         f"{' '.join(str(n) for n in args.noises)} --seeds {args.seeds}"
-        + (" --original" if args.original else "")
+        + (f" --original --original-noise {args.original_noise}" if args.original else "")
         + (f" --runs {' '.join(args.runs)} --episodes {args.episodes}" if args.runs else "")
         + (f" --output {args.output}" if args.output else "")
     )

@@ -499,8 +499,11 @@ def test_engine_comparison_runs_the_script_on_every_engine() -> None:
     assert "| e | 0.3 | 4 | 0.50 | 0.75 | 350 | 0.012 |" in table and "Produced by" in table
 
 
-def _write_stand_in_original(root: pathlib.Path, force_scale: float) -> None:
-    """A package named as the original's env module, holding PlatformsBox2D-v1 behind the original's old-gym API."""
+def _write_stand_in_original(root: pathlib.Path, force_scale: float, tolerance: float) -> None:
+    """
+    A package named as the original's env module, holding PlatformsBox2D-v1 behind the original's old-gym API, with
+    its force scaled by ``force_scale`` and success within ``tolerance`` of the goal (the env's own: 0.05).
+    """
     package = root / "dyn_rl_benchmarks" / "envs"
     package.mkdir(parents=True)
     (root / "dyn_rl_benchmarks" / "__init__.py").write_text("")
@@ -532,46 +535,53 @@ def _write_stand_in_original(root: pathlib.Path, force_scale: float) -> None:
                     return self._split(obs)
 
                 def step(self, action):
-                    obs, reward, terminated, truncated, info = self.env.step({force_scale} * np.asarray(action))
-                    return self._split(obs), reward, terminated, info
+                    obs, *_ = self.env.step(({force_scale} * np.asarray(action)).astype(np.float32))
+                    distance = np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"])
+                    reward = 0.0 if distance <= {tolerance} else -1.0
+                    return self._split(obs), reward, reward == 0.0, {{}}
             """
         )
     )
 
 
-@pytest.mark.parametrize("force_scale", [1.0, 0.9])
-def test_original_env_comparison(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch, force_scale: float) -> None:
+@pytest.mark.parametrize("variant", ["same", "weaker force", "wider goal"])
+def test_original_env_comparison(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch, variant: str) -> None:
     pytest.importorskip("Box2D")
     import platforms_engines
 
-    _write_stand_in_original(tmp_path, force_scale)
+    force_scale, tolerance = {"same": (1.0, 0.05), "weaker force": (0.9, 0.05), "wider goal": (1.0, 0.1)}[variant]
+    _write_stand_in_original(tmp_path, force_scale, tolerance)
     monkeypatch.syspath_prepend(str(tmp_path))
-    gym_before = sys.modules.get("gym")
+    gym_before, random_state = sys.modules.get("gym"), np.random.get_state()[1].copy()
     try:
-        result = platforms_engines.original_difference(np.array([2.0, 3.4]), noise=0.0, seeds=2)
+        results = {
+            one_world: platforms_engines.original_difference(np.array([2.0, 3.4]), 0.0, 2, one_world)
+            for one_world in (True, False)
+        }
     finally:  # each parametrisation imports its own stand-in
         for name in [name for name in sys.modules if name.startswith("dyn_rl_benchmarks")]:
             del sys.modules[name]
     assert sys.modules.get("gym") is gym_before  # the stand-in is gone after the import
-    assert result["episodes"] == 4
-    if force_scale == 1.0:
-        # The same env on both sides: every observation and reward agrees; launch phase 2.0 solves, 3.4 does not.
-        assert result == {
-            "episodes": 4,
-            "agreeing": 4,
-            "largest": 0.0,
-            "mismatched_steps": 0,
-            "solved_both": 2,
-            "solved_original_only": 0,
-            "solved_twin_only": 0,
-        }
+    np.testing.assert_array_equal(np.random.get_state()[1], random_state)  # NumPy's global generator untouched
+    assert results[True] == results[False]  # the stand-in behaves the same whether or not it is rebuilt
+    result = results[True]
+    # Launch phase 2.0 solves (both seeds), 3.4 misses the elevator.
+    expected = {
+        "same": dict(agreeing=4, largest=0.0, mismatched_steps=0, solved_same_step=2, solved_different_steps=0),
+        # The "original" reaches its wider goal first: one step with differing rewards per solved episode, after
+        # which it stops and nothing more is compared.
+        "wider goal": dict(agreeing=4, largest=0.0, mismatched_steps=2, solved_same_step=0, solved_different_steps=2),
+    }
+    if variant in expected:
+        assert result == {"episodes": 4, **expected[variant], "solved_original_only": 0, "solved_twin_only": 0}
     else:
         # A 10% weaker force on the "original" side shows up in every episode's observations.
-        assert result["agreeing"] == 0 and result["largest"] > 0.01
-    table = platforms_engines.to_markdown(
-        [], "python benchmarks/platforms_engines.py --original", [], None, {"noise": 0.0, "seeds": 2, **result}
+        assert result["episodes"] == 4 and result["agreeing"] == 0 and result["largest"] > 0.01
+    text = platforms_engines.original_to_markdown(
+        {"version": "1.0.3", "noise": 0.0, "seeds": 2, "one world": result, "a new world per episode": result}
     )
-    assert f"In {result['agreeing']} of 4 episodes the observations agree to 1e-4" in table
+    assert f"agree to 1e-4 at every step in {result['agreeing']} of 4 episodes" in text
+    assert f"at different steps {result['solved_different_steps']}" in text
 
 
 def test_box2d_moves_the_ball_faster_than_the_clip_it_reports() -> None:
