@@ -23,9 +23,8 @@ Box2D's defaults are the original's: friction 0.2 on every fixture (geometric me
 anew in ``reset`` (so the same seed gives the same episode) and the first observation shows the platforms at
 their step-0 positions rather than where the previous episode left them.
 
-Stepped beside the original env (dyn_rl_benchmarks 1.0.3) with the same actions, it solves the same episodes,
-with observations equal to 1e-4 in 115 of 123 scripted episodes; in the others a contact grows a rounding
-difference (``benchmarks/platforms_engines.py --original``).
+Stepped beside the original env (dyn_rl_benchmarks 1.0.3) with the same actions, a new one per episode, it gives
+the same observations to float32 rounding (``benchmarks/platforms_engines.py --original``).
 
 Needs the ``box2d`` package (``pip install box2d``; part of the ``envs`` extra).
 """
