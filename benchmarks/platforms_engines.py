@@ -173,12 +173,7 @@ def _compare_episode(
         original_running, twin_running = original_solved_at is None, twin_solved_at is None
         if not (original_running or twin_running):
             break
-        acting_obs = obs
-        if not twin_running:
-            acting_obs = {
-                "observation": _original_observation(original_obs),
-                "desired_goal": original_obs["desired_goal"],
-            }
+        acting_obs = obs if twin_running else _as_twin_observation(original_obs)
         action = _noisy_action(controller, acting_obs, noise, rng)
         if original_running:
             original_obs, original_reward, _, _ = original.step(action.astype(np.float64))

@@ -544,12 +544,18 @@ def _write_stand_in_original(root: pathlib.Path, force_scale: float, tolerance: 
     )
 
 
-@pytest.mark.parametrize("variant", ["same", "weaker force", "wider goal"])
+@pytest.mark.parametrize("variant", ["same", "weaker force", "wider goal", "narrower goal"])
 def test_original_env_comparison(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch, variant: str) -> None:
     pytest.importorskip("Box2D")
     import platforms_engines
 
-    force_scale, tolerance = {"same": (1.0, 0.05), "weaker force": (0.9, 0.05), "wider goal": (1.0, 0.1)}[variant]
+    variants = {
+        "same": (1.0, 0.05),
+        "weaker force": (0.9, 0.05),
+        "wider goal": (1.0, 0.1),
+        "narrower goal": (1.0, 0.03),
+    }
+    force_scale, tolerance = variants[variant]
     _write_stand_in_original(tmp_path, force_scale, tolerance)
     monkeypatch.syspath_prepend(str(tmp_path))
     gym_before, random_state = sys.modules.get("gym"), np.random.get_state()[1].copy()
@@ -574,6 +580,10 @@ def test_original_env_comparison(tmp_path: pathlib.Path, monkeypatch: pytest.Mon
     }
     if variant in expected:
         assert result == {"episodes": 4, **expected[variant], "solved_original_only": 0, "solved_twin_only": 0}
+    elif variant == "narrower goal":
+        # The twin solves first; the "original" goes on, driven by its own observations, and solves later or not.
+        assert result["agreeing"] == 4 and result["largest"] == 0.0 and result["mismatched_steps"] == 2
+        assert result["solved_different_steps"] + result["solved_twin_only"] == 2 and result["solved_same_step"] == 0
     else:
         # A 10% weaker force on the "original" side shows up in every episode's observations.
         assert result["episodes"] == 4 and result["agreeing"] == 0 and result["largest"] > 0.01
