@@ -56,7 +56,7 @@ CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
 # logs): empty in rows written before these columns existed, and the subgoal columns empty for SAC+HER.
 TRAINING_FIELDS = ("train_success_rate", "subgoal_achievement_rate", "mean_delta_t")
 # The paper's Fig. 4 (mean over ~30 seeds; SPEC §4): {env: (steps, {algo: value})}.
-PAPER = {
+PAPER: dict[str, tuple[float, dict[str, float]]] = {
     "Platforms-v1": (5e6, {"hits": 0.86, "hac": 0.40, "hac_time": 0.03, "sac": 0.0}),
     "Drawbridge-v1": (5e5, {"hits": -745, "hac": -920, "sac": -865}),
     "Tennis2D-v1": (2e7, {"hits": 0.36, "hac": 0.01, "sac": 0.11}),
@@ -219,11 +219,13 @@ def make_model(
     :param env_kwargs: keyword arguments of the env's constructor (e.g. ``original_platform1_velocity``)
     """
     from stable_baselines3 import SAC, HerReplayBuffer
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, FastSAC, HiTS
 
-    learner_class = {"FastSAC": FastSAC, "SAC": SAC}[learner]
+    learner_classes: dict[str, type[OffPolicyAlgorithm]] = {"FastSAC": FastSAC, "SAC": SAC}
+    learner_class = learner_classes[learner]
     env = make_env(env_id, env_kwargs)
     if algo == "hits":
         return HiTS("MultiInputPolicy", env, seed=seed, low_class=learner_class, high_class=learner_class, **settings)
@@ -255,7 +257,7 @@ def evaluate(model: Any, env_id: str, n_episodes: int, env_kwargs: dict[str, Any
     env = gym.make(env_id, **(env_kwargs or {}))
     if isinstance(model, HierarchicalAlgorithm):
         # Drawbridge's return is -(steps to the goal), -T on failure: an episode the budget ends counts -T.
-        failure_return = -float(env.spec.max_episode_steps) if env_id == "Drawbridge-v1" else None
+        failure_return = -float(gym.spec(env_id).max_episode_steps or 0) if env_id == "Drawbridge-v1" else None
         result = evaluate_hierarchy(
             model, env, n_episodes, deterministic=True, seed=100_000, failure_return=failure_return
         )
@@ -323,14 +325,21 @@ def load_checkpoint(
     import gymnasium as gym
     import torch as th
     from stable_baselines3 import SAC
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, FastSAC, HiTS
+    from sb3_hits.common import HierarchicalAlgorithm
 
     # The hierarchies' zips name their levels' classes; a SAC+HER zip is loaded by the class it ran with.
-    sac_class = {"FastSAC": FastSAC, "SAC": SAC}[learner]
-    model_class = {"hits": HiTS, "hac": HAC, "hac_time": HAC, "sac": sac_class}[algo]
-    model = model_class.load(folder / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
+    sac_classes: dict[str, type[OffPolicyAlgorithm]] = {"FastSAC": FastSAC, "SAC": SAC}
+    model_classes: dict[str, type[HierarchicalAlgorithm | OffPolicyAlgorithm]] = {
+        "hits": HiTS,
+        "hac": HAC,
+        "hac_time": HAC,
+        "sac": sac_classes[learner],
+    }
+    model = model_classes[algo].load(folder / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
     buffers = buffer_path(folder)
     if buffers.exists():
         model.load_replay_buffer(buffers)

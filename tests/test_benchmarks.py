@@ -247,6 +247,41 @@ def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_co
     assert written == ["curves.png", "hits_seed0.csv", "hits_seed0.json", "seeds.png", "subgoals.png", "table.md"]
 
 
+@pytest.mark.parametrize("algo", ["hac", "sac"])
+def test_hac_and_sac_runs_resume_with_their_replay_buffers(
+    algo: str, tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path / "results")
+    monkeypatch.setattr(reproduce, "CHECKPOINTS", tmp_path / "checkpoints")
+    learning_starts = "learning_starts=100" if algo == "sac" else "learner_kwargs.learning_starts=100"
+    job = {
+        "algo": algo, "env": "MomentumGate-v1", "seed": 0, "steps": 200, "eval_every": 200, "eval_episodes": 1,
+        "tag": "", "overrides": [learning_starts], "hyperparams": None, "learner": "FastSAC",
+    }  # fmt: skip
+    reproduce.run_seed(job)
+    restored: list[Any] = []
+    load_checkpoint = reproduce.load_checkpoint
+
+    def recording_load(*args: Any) -> Any:
+        restored.append(load_checkpoint(*args))
+        return restored[-1]
+
+    monkeypatch.setattr(reproduce, "load_checkpoint", recording_load)
+    reproduce.run_seed({**job, "steps": 300})
+    (model,) = restored
+    assert model.num_timesteps == 300
+    # The resumed run alone stores at most its 100 steps. SAC's buffer holds every env step; HAC's lower level
+    # stores a subgoal's steps when the subgoal ends, so the one under way at each stop is not stored.
+    if algo == "sac":
+        assert model.replay_buffer.size() == 300
+    else:
+        assert 200 < model.levels[0].replay_buffer.size() < 300
+    rows = reproduce.read_runs("MomentumGate-v1")[algo][0]
+    assert [row["steps"] for row in rows] == [200, 300]
+    folder, _ = reproduce.run_paths(algo, "MomentumGate-v1", 0)
+    assert not (folder.parent.parent / f"{folder.name}.resumes.txt").exists()  # no "resumed without buffers"
+
+
 def test_first_success_is_the_first_evaluation_with_a_success() -> None:
     rows = [{"steps": 20000.0, "success_rate": 0.0}, {"steps": 40000.0, "success_rate": 0.1}]
     rows.append({"steps": 60000.0, "success_rate": 0.0})
