@@ -1,18 +1,21 @@
 """
-How HiTS's lower-level HER draws its hindsight timed goals, compared on MomentumGate-v1 (the learning test's task).
+How HiTS's HER draws its hindsight goals, compared on MomentumGate-v1 (the learning test's task).
 
-Two options of ``HierarchicalReplayBuffer``, set through ``low_kwargs``:
+Three options of ``HierarchicalReplayBuffer``, two of the lower level (``low_kwargs``) and one of the higher
+(``high_kwargs``):
 
 - ``future_pairs``: (transition, goal) pairs uniform per segment, as the original's stored hindsight copies
   (about ``2k(n - i)/n`` of the ``i``-th of ``n`` transitions), instead of SB3's transition first, then a goal;
-- ``fractional_time_left``: relabeled times left ``n - U(0, 1)``, as the original's, instead of whole steps.
+- ``fractional_time_left``: relabeled times left ``n - U(0, 1)``, as the original's, instead of whole steps;
+- ``stored_copies`` (higher level): batches drawn as the original's buffer held them, each transition with
+  ``min(k, m)`` stored hindsight copies, instead of SB3's uniform transitions with a share relabeled.
 
 Each setting trains HiTS with MomentumGate's ``HITS_KWARGS`` for ``--steps`` env steps per seed and evaluates the
 deterministic hierarchy on 20 fixed episodes every 2,000 steps (as ``tests/test_learning.py`` does). Writes one
 JSON line per run to ``--output`` (appending, so settings can run in parallel processes) and, with ``--report``,
 the table ``benchmarks/results/MomentumGate-v1/hindsight_sampling.md`` from those lines.
 
-    python benchmarks/hindsight_sampling.py --settings sb3 pairs fractional both --seeds 0 1 2 3
+    python benchmarks/hindsight_sampling.py --settings sb3 pairs fractional both copies --seeds 0 1 2 3
     python benchmarks/hindsight_sampling.py --report
 """
 
@@ -27,12 +30,15 @@ RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "MomentumGate-v1
 RUNS = RESULTS / "hindsight_sampling.jsonl"
 EVAL_EVERY = 2_000
 N_EVAL_EPISODES = 20
-SETTINGS = {
-    "sb3": {"future_pairs": False, "fractional_time_left": False},
-    "pairs": {"future_pairs": True, "fractional_time_left": False},
-    "fractional": {"future_pairs": False, "fractional_time_left": True},
-    "both": {"future_pairs": True, "fractional_time_left": True},
+# {setting: {level's kwargs: its buffer options}}; an option not named keeps its default (False).
+SETTINGS: dict[str, dict[str, dict[str, bool]]] = {
+    "sb3": {},
+    "pairs": {"low_kwargs": {"future_pairs": True}},
+    "fractional": {"low_kwargs": {"fractional_time_left": True}},
+    "both": {"low_kwargs": {"future_pairs": True, "fractional_time_left": True}},
+    "copies": {"high_kwargs": {"stored_copies": True}},
 }
+COLUMNS = (("low_kwargs", "future_pairs"), ("low_kwargs", "fractional_time_left"), ("high_kwargs", "stored_copies"))
 
 
 def run(setting: str, seed: int, steps: int) -> dict[str, object]:
@@ -50,7 +56,8 @@ def run(setting: str, seed: int, steps: int) -> dict[str, object]:
         return gym.wrappers.TimeLimit(MomentumGateEnv(), max_episode_steps=100)
 
     kwargs = copy.deepcopy(HITS_KWARGS)
-    kwargs["low_kwargs"] = {**kwargs.get("low_kwargs", {}), **SETTINGS[setting]}
+    for level_kwargs, options in SETTINGS[setting].items():
+        kwargs[level_kwargs] = {**kwargs.get(level_kwargs, {}), **options}
     model = HiTS("MultiInputPolicy", make_env(), seed=seed, **kwargs)
     curve = []
     while model.num_timesteps < steps:
@@ -70,23 +77,25 @@ def report() -> pathlib.Path:
                 f"    python benchmarks/hindsight_sampling.py --settings {setting} --seeds {' '.join(map(str, seeds))}"
             )
     lines = [
-        "# MomentumGate-v1: HiTS with four ways of drawing the lower level's hindsight timed goals",
+        "# MomentumGate-v1: HiTS with five ways of drawing hindsight goals",
         "",
         "Deterministic success on 20 fixed episodes every 2,000 env steps (runs in `hindsight_sampling.jsonl`).",
         "Produced by (one process per setting), then `python benchmarks/hindsight_sampling.py --report`:",
         "",
         *commands,
         "",
-        "| setting | future_pairs | fractional_time_left | seed | success every 2k steps | best | seeds reaching 0.8 |",
-        "|---|---|---|---|---|---|---|",
+        "| setting | future_pairs | fractional_time_left | stored_copies (higher level) | seed "
+        "| success every 2k steps | best | seeds reaching 0.8 |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for setting, options in SETTINGS.items():
+        flags = " | ".join(str(options.get(level, {}).get(option, False)) for level, option in COLUMNS)
         runs = sorted((record for record in records if record["setting"] == setting), key=lambda r: r["seed"])
         reaching = sum(max(record["curve"]) >= 0.8 for record in runs)
         for record in runs:
             curve = " ".join(f"{value:.2f}" for value in record["curve"])
             lines.append(
-                f"| {setting} | {options['future_pairs']} | {options['fractional_time_left']} | {record['seed']} "
+                f"| {setting} | {flags} | {record['seed']} "
                 f"| {curve} | {max(record['curve']):.2f} | {reaching} of {len(runs)} |"
             )
     path = RESULTS / "hindsight_sampling.md"
