@@ -636,8 +636,25 @@ def report(env_id: str) -> None:
         "",
     ]
     table += [f"    {command}" for command in commands]
+    table += resume_notes(env_id)
     save_curves(figure, axis, metric, env_id, RESULTS / env_id / "curves.png")
     write_table(table, RESULTS / env_id / "table.md")
+
+
+def resume_notes(env_id: str) -> list[str]:
+    """Table lines naming the runs that resumed without their replay buffers (from ``<run>.resumes.txt``)."""
+    notes = sorted((RESULTS / env_id).glob("*.resumes.txt"))
+    if not notes:
+        return []
+    lines = [
+        "",
+        "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
+    ]
+    for note in notes:
+        steps = [line.split(":")[0] for line in note.read_text().splitlines() if line.strip()]
+        run = note.name.removesuffix(".resumes.txt")
+        lines.append(f"- `{run}` at {', '.join(f'{int(step):,}' for step in steps)} steps")
+    return lines
 
 
 def first_success(rows: list[dict[str, float]]) -> str:

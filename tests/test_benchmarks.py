@@ -671,3 +671,18 @@ def test_tennis_engines_racket_speed_and_held_actions() -> None:
     assert statistics["reset_spin_abs_median"] == pytest.approx(float(np.median(drawn)), rel=1e-5)
     assert statistics["fast_spin_share"] == 0.0
     assert statistics["racket_speed_p90"] >= statistics["racket_speed_median"] > 0.0
+
+
+def test_the_table_names_runs_resumed_without_their_buffers(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    (tmp_path / "Env-v1").mkdir()
+    assert reproduce.resume_notes("Env-v1") == []
+    (tmp_path / "Env-v1" / "hac_seed0.resumes.txt").write_text(
+        "1080000: resumed without replay buffers (a fresh machine)\n20000: resumed without replay buffers\n"
+    )
+    assert reproduce.resume_notes("Env-v1")[1:] == [
+        "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
+        "- `hac_seed0` at 1,080,000, 20,000 steps",
+    ]
