@@ -56,8 +56,8 @@ def run(setting: str, seed: int, steps: int) -> dict[str, object]:
         return gym.wrappers.TimeLimit(MomentumGateEnv(), max_episode_steps=100)
 
     kwargs = copy.deepcopy(HITS_KWARGS)
-    for level_kwargs, options in SETTINGS[setting].items():
-        kwargs[level_kwargs] = {**kwargs.get(level_kwargs, {}), **options}
+    for level_key, options in SETTINGS[setting].items():
+        kwargs[level_key] = {**kwargs.get(level_key, {}), **options}
     model = HiTS("MultiInputPolicy", make_env(), seed=seed, **kwargs)
     curve = []
     while model.num_timesteps < steps:

@@ -257,7 +257,10 @@ def evaluate(model: Any, env_id: str, n_episodes: int, env_kwargs: dict[str, Any
     env = gym.make(env_id, **(env_kwargs or {}))
     if isinstance(model, HierarchicalAlgorithm):
         # Drawbridge's return is -(steps to the goal), -T on failure: an episode the budget ends counts -T.
-        failure_return = -float(gym.spec(env_id).max_episode_steps or 0) if env_id == "Drawbridge-v1" else None
+        failure_return = None
+        if env_id == "Drawbridge-v1":
+            assert env.spec is not None and env.spec.max_episode_steps is not None, "Drawbridge-v1 has a time limit"
+            failure_return = -float(env.spec.max_episode_steps)
         result = evaluate_hierarchy(
             model, env, n_episodes, deterministic=True, seed=100_000, failure_return=failure_return
         )
@@ -651,9 +654,9 @@ def resume_notes(env_id: str) -> list[str]:
         "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
     ]
     for note in notes:
-        steps = [line.split(":")[0] for line in note.read_text().splitlines() if line.strip()]
+        steps = sorted(int(line.split(":")[0]) for line in note.read_text().splitlines() if line.strip())
         run = note.name.removesuffix(".resumes.txt")
-        lines.append(f"- `{run}` at {', '.join(f'{int(step):,}' for step in steps)} steps")
+        lines.append(f"- `{run}` at {'; '.join(f'{step:,}' for step in steps)} steps")
     return lines
 
 

@@ -259,23 +259,24 @@ def test_hac_and_sac_runs_resume_with_their_replay_buffers(
         "tag": "", "overrides": [learning_starts], "hyperparams": None, "learner": "FastSAC",
     }  # fmt: skip
     reproduce.run_seed(job)
-    restored: list[Any] = []
+    sizes_at_load: list[list[int]] = []
     load_checkpoint = reproduce.load_checkpoint
 
     def recording_load(*args: Any) -> Any:
-        restored.append(load_checkpoint(*args))
-        return restored[-1]
+        model = load_checkpoint(*args)
+        learners = [model] if algo == "sac" else model.levels
+        sizes_at_load.append([learner.replay_buffer.size() for learner in learners])
+        return model
 
     monkeypatch.setattr(reproduce, "load_checkpoint", recording_load)
     reproduce.run_seed({**job, "steps": 300})
-    (model,) = restored
-    assert model.num_timesteps == 300
-    # The resumed run alone stores at most its 100 steps. SAC's buffer holds every env step; HAC's lower level
-    # stores a subgoal's steps when the subgoal ends, so the one under way at each stop is not stored.
+    # Empty buffers at the load would mean they were not restored. SAC's buffer holds every env step; HAC's
+    # lower level stores a subgoal's steps when the subgoal ends, so the one under way at the stop is missing.
     if algo == "sac":
-        assert model.replay_buffer.size() == 300
+        assert sizes_at_load == [[200]]
     else:
-        assert 200 < model.levels[0].replay_buffer.size() < 300
+        ((lower, higher),) = sizes_at_load
+        assert 100 < lower <= 200 and higher > 0
     rows = reproduce.read_runs("MomentumGate-v1")[algo][0]
     assert [row["steps"] for row in rows] == [200, 300]
     folder, _ = reproduce.run_paths(algo, "MomentumGate-v1", 0)
@@ -684,5 +685,5 @@ def test_the_table_names_runs_resumed_without_their_buffers(
     )
     assert reproduce.resume_notes("Env-v1")[1:] == [
         "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
-        "- `hac_seed0` at 1,080,000, 20,000 steps",
+        "- `hac_seed0` at 20,000; 1,080,000 steps",
     ]
