@@ -39,9 +39,14 @@ import shlex
 import shutil
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    from sb3_hits.common import HierarchicalAlgorithm
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -54,6 +59,8 @@ RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
 CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
 # Training-time windows (the last 100 training episodes / timed subgoals before the evaluation, as SB3's rollout
 # logs): empty in rows written before these columns existed, and the subgoal columns empty for SAC+HER.
+# A run that resumed without its replay buffers says so, with the steps, in a file of this suffix beside its CSV.
+RESUME_NOTE_SUFFIX = ".resumes.txt"
 TRAINING_FIELDS = ("train_success_rate", "subgoal_achievement_rate", "mean_delta_t")
 # The paper's Fig. 4 (mean over ~30 seeds; SPEC §4): {env: (steps, {algo: value})}.
 PAPER: dict[str, tuple[float, dict[str, float]]] = {
@@ -218,14 +225,12 @@ def make_model(
 
     :param env_kwargs: keyword arguments of the env's constructor (e.g. ``original_platform1_velocity``)
     """
-    from stable_baselines3 import SAC, HerReplayBuffer
-    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+    from stable_baselines3 import HerReplayBuffer
 
     import sb3_hits_envs  # noqa: F401
-    from sb3_hits import HAC, FastSAC, HiTS
+    from sb3_hits import HAC, HiTS
 
-    learner_classes: dict[str, type[OffPolicyAlgorithm]] = {"FastSAC": FastSAC, "SAC": SAC}
-    learner_class = learner_classes[learner]
+    learner_class = learner_class_named(learner)
     env = make_env(env_id, env_kwargs)
     if algo == "hits":
         return HiTS("MultiInputPolicy", env, seed=seed, low_class=learner_class, high_class=learner_class, **settings)
@@ -286,6 +291,21 @@ def run_paths(algo: str, env_id: str, seed: int, tag: str = "") -> tuple[pathlib
     return RESULTS / env_id / "checkpoints" / name, RESULTS / env_id / f"{name}.csv"
 
 
+def resume_note_path(folder: pathlib.Path) -> pathlib.Path:
+    """Where a run notes each resume without its replay buffers: ``<run>.resumes.txt`` beside its CSV."""
+    return folder.parent.parent / f"{folder.name}{RESUME_NOTE_SUFFIX}"
+
+
+def learner_class_named(name: str) -> type[OffPolicyAlgorithm]:
+    """The levels' learner (SAC+HER's class): ``FastSAC`` or SB3's ``SAC``."""
+    from stable_baselines3 import SAC
+
+    from sb3_hits import FastSAC
+
+    classes: dict[str, type[OffPolicyAlgorithm]] = {"FastSAC": FastSAC, "SAC": SAC}
+    return classes[name]
+
+
 def buffer_path(folder: pathlib.Path) -> pathlib.Path:
     """Where a run's replay buffers live: outside git, under benchmarks/checkpoints/."""
     return CHECKPOINTS / folder.parent.parent.name / f"{folder.name}_buffers.pkl"
@@ -327,20 +347,16 @@ def load_checkpoint(
     """Restore a model (SAC+HER as the ``learner`` class it was trained with), its replay buffers and RNG states."""
     import gymnasium as gym
     import torch as th
-    from stable_baselines3 import SAC
-    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     import sb3_hits_envs  # noqa: F401
-    from sb3_hits import HAC, FastSAC, HiTS
-    from sb3_hits.common import HierarchicalAlgorithm
+    from sb3_hits import HAC, HiTS
 
     # The hierarchies' zips name their levels' classes; a SAC+HER zip is loaded by the class it ran with.
-    sac_classes: dict[str, type[OffPolicyAlgorithm]] = {"FastSAC": FastSAC, "SAC": SAC}
     model_classes: dict[str, type[HierarchicalAlgorithm | OffPolicyAlgorithm]] = {
         "hits": HiTS,
         "hac": HAC,
         "hac_time": HAC,
-        "sac": sac_classes[learner],
+        "sac": learner_class_named(learner),
     }
     model = model_classes[algo].load(folder / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
     buffers = buffer_path(folder)
@@ -348,8 +364,7 @@ def load_checkpoint(
         model.load_replay_buffer(buffers)
     else:
         # A fresh clone has the model but not the buffers: go on with empty ones, and say so in the results.
-        note = folder.parent.parent / f"{folder.name}.resumes.txt"
-        with note.open("a") as handle:
+        with resume_note_path(folder).open("a") as handle:
             handle.write(f"{model.num_timesteps}: resumed without replay buffers (a fresh machine)\n")
         print(f"{folder.name}: no replay buffers at {buffers}; resuming with empty buffers", flush=True)
     rng = pickle.loads((folder / "rng.pkl").read_bytes())
@@ -646,7 +661,7 @@ def report(env_id: str) -> None:
 
 def resume_notes(env_id: str) -> list[str]:
     """Table lines naming the runs that resumed without their replay buffers (from ``<run>.resumes.txt``)."""
-    notes = sorted((RESULTS / env_id).glob("*.resumes.txt"))
+    notes = sorted((RESULTS / env_id).glob(f"*{RESUME_NOTE_SUFFIX}"))
     if not notes:
         return []
     lines = [
@@ -655,7 +670,7 @@ def resume_notes(env_id: str) -> list[str]:
     ]
     for note in notes:
         steps = sorted(int(line.split(":")[0]) for line in note.read_text().splitlines() if line.strip())
-        run = note.name.removesuffix(".resumes.txt")
+        run = note.name.removesuffix(RESUME_NOTE_SUFFIX)
         lines.append(f"- `{run}` at {'; '.join(f'{step:,}' for step in steps)} steps")
     return lines
 

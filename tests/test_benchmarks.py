@@ -280,7 +280,7 @@ def test_hac_and_sac_runs_resume_with_their_replay_buffers(
     rows = reproduce.read_runs("MomentumGate-v1")[algo][0]
     assert [row["steps"] for row in rows] == [200, 300]
     folder, _ = reproduce.run_paths(algo, "MomentumGate-v1", 0)
-    assert not (folder.parent.parent / f"{folder.name}.resumes.txt").exists()  # no "resumed without buffers"
+    assert not reproduce.resume_note_path(folder).exists()  # no "resumed without buffers"
 
 
 def test_first_success_is_the_first_evaluation_with_a_success() -> None:
