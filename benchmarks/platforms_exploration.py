@@ -22,6 +22,9 @@ subgoals the lower level missed when their time ran out, and writes
 
     python benchmarks/platforms_exploration.py --run hits_seed0 --episodes 200
 
+With ``--trace`` it also lists the timed subgoals of one episode of the evaluation's policy (both levels
+deterministic): what the higher level asks for, and where the ball is when each is due.
+
 With ``--replay`` it also counts, in the run's lower-level replay buffer (``benchmarks/checkpoints/``, not in git),
 the share of stored transitions whose ball position lies in each stage's region.
 
@@ -37,6 +40,7 @@ from __future__ import annotations
 import argparse
 import pathlib
 import sys
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -122,6 +126,76 @@ def run_episode(
             return reached, missed, timed_out
 
 
+@dataclass
+class TracedSubgoal:
+    """One timed subgoal of a traced episode."""
+
+    emitted_step: int  # env steps before the higher level emitted it
+    subgoal: np.ndarray  # (x, y, vx, vy)
+    delta_t: float
+    due_step: int | None = None  # None: the episode ended before it was due
+    achieved_subgoal: np.ndarray | None = None  # the ball's (x, y, vx, vy) when it was due
+    achieved: bool = False
+
+
+def trace_episode(model: HiTS, env: gym.Env, seed: int) -> list[TracedSubgoal]:
+    """
+    The timed subgoals of one episode of the evaluation's policy (both levels deterministic).
+
+    :param model: a trained HiTS model of Platforms-v1
+    :param env: a Platforms-v1 env (reset here)
+    :param seed: env seed
+    :return: the budgeted timed subgoals in the order emitted
+    """
+    from sb3_hits.evaluation import beyond_budget
+
+    assert model.subgoal_spec is not None
+    spec = model.subgoal_spec
+    observation, _ = env.reset(seed=seed)
+    state: tuple[np.ndarray, ...] | None = None
+    traced: list[TracedSubgoal] = []
+    step = 0
+    while True:
+        action, new_state = model.predict(observation, state=state, deterministic=True)
+        assert new_state is not None
+        if beyond_budget(model, new_state):
+            return traced
+        if state is None or float(state[1][0]) <= 0.0:
+            # predict has already counted this step against the new subgoal's time.
+            traced.append(TracedSubgoal(step, new_state[0][0].copy(), float(new_state[1][0]) + 1.0))
+        state = new_state
+        observation, _, terminated, truncated, _ = env.step(action)
+        step += 1
+        if float(state[1][0]) <= 0.0:
+            achieved_subgoal = spec.achieved_subgoal(observation["observation"][None])
+            traced[-1].due_step, traced[-1].achieved_subgoal = step, achieved_subgoal[0]
+            traced[-1].achieved = bool(spec.is_achieved(achieved_subgoal, state[0])[0])
+        if terminated or truncated:
+            return traced
+
+
+def trace_lines(traced: list[TracedSubgoal], seed: int) -> list[str]:
+    """The markdown table of :func:`trace_episode`'s subgoals."""
+
+    def vector(values: np.ndarray | None) -> str:
+        return "–" if values is None else "(" + ", ".join(f"{value:.2f}" for value in values) + ")"
+
+    lines = [
+        f"One episode of the evaluation's policy (env seed {seed}, both levels deterministic): each timed subgoal "
+        "(x, y, vx, vy) and the ball's when it was due",
+        "",
+        "| emitted at step | subgoal | Δt | due at step | ball when due | achieved |",
+        "|---|---|---|---|---|---|",
+    ]
+    for entry in traced:
+        due = "–" if entry.due_step is None else str(entry.due_step)
+        lines.append(
+            f"| {entry.emitted_step} | {vector(entry.subgoal)} | {entry.delta_t:.1f} | {due} | "
+            f"{vector(entry.achieved_subgoal)} | {'yes' if entry.achieved else 'no'} |"
+        )
+    return lines
+
+
 ELEVATOR_PERIOD = 2 * np.pi / 3 / DT  # steps: the elevator moves at ω = 3 rad/s
 
 
@@ -190,6 +264,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sources", nargs="+", default=list(SOURCES), choices=SOURCES)
     parser.add_argument("--seed", type=int, default=0, help="seeds the env resets and the uniform subgoals")
     parser.add_argument("--replay", action="store_true", help="also count the run's stored lower-level transitions")
+    parser.add_argument("--trace", action="store_true", help="also list one deterministic episode's subgoals")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         sys.exit(f"--episodes must be at least 1, got {args.episodes}.")
@@ -242,6 +317,9 @@ def main(argv: list[str] | None = None) -> None:
         heading = f"The run's lower-level replay buffer ({stored:,} transitions, the latest): share with the ball"
         lines += ["", heading, ""]
         lines += ["| region | share |", "|---|---|"] + [f"| {name} | {share:.5f} |" for name, share in replay.items()]
+    if args.trace:
+        trace_seed = args.seed * 100_000
+        lines += ["", *trace_lines(trace_episode(model, gym.make("Platforms-v1"), trace_seed), trace_seed)]
     boarded = boarding_window()
     waits, phases = [wait for wait, _ in boarded], sorted(phase for _, phase in boarded)
     window = (

@@ -18,6 +18,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchma
 
 import budget_sweep
 import critic_saturation
+import platforms_exploration
 import platforms_oracle
 import reproduce
 import tennis_timing
@@ -134,6 +135,27 @@ def test_episode_timing_records_every_budgeted_subgoal_with_the_real_predict_sta
     assert len(due_times) == 8 and np.all(np.diff(due_times) > 0)
     # The episode ends when the eighth timed subgoal's time runs out: after ceil(its due time) steps.
     assert length == int(np.ceil(due_times[-1]))
+
+
+def test_platforms_trace_lists_each_budgeted_subgoal_with_the_ball_when_it_was_due() -> None:
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    hits = HiTS("MultiInputPolicy", "Platforms-v1", subgoal_budget=4, seed=0)
+    assert hits.subgoal_spec is not None
+    traced = platforms_exploration.trace_episode(hits, gym.make("Platforms-v1"), seed=0)
+    assert len(traced) == 4 and traced[0].emitted_step == 0
+    for entry, following in zip(traced, [*traced[1:], None]):
+        assert entry.due_step == entry.emitted_step + max(1, int(np.ceil(entry.delta_t)))
+        if following is not None:  # the next subgoal is emitted at the step this one is due
+            assert following.emitted_step == entry.due_step
+        assert entry.achieved_subgoal is not None
+        expected = hits.subgoal_spec.is_achieved(entry.achieved_subgoal[None], entry.subgoal[None])[0]
+        assert entry.achieved == bool(expected)
+    lines = platforms_exploration.trace_lines(traced, seed=0)
+    assert len(lines) == 4 + 4 and lines[4].startswith(f"| 0 | ({traced[0].subgoal[0]:.2f}, ")
 
 
 def test_a_checkpoint_swap_killed_between_its_renames_is_recovered(tmp_path: pathlib.Path) -> None:
