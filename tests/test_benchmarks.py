@@ -137,23 +137,56 @@ def test_episode_timing_records_every_budgeted_subgoal_with_the_real_predict_sta
     assert length == int(np.ceil(due_times[-1]))
 
 
-def test_platforms_trace_lists_each_budgeted_subgoal_with_the_ball_when_it_was_due() -> None:
+@pytest.mark.parametrize("thresholds", [[0.05, 0.2], [10.0, 10.0]])
+def test_platforms_trace_lists_each_budgeted_subgoal_with_the_ball_when_it_was_due(
+    thresholds: list[float], monkeypatch: pytest.MonkeyPatch
+) -> None:
     import gymnasium as gym
 
     import sb3_hits_envs  # noqa: F401
-    from sb3_hits import HiTS
+    from sb3_hits import HiTS, SubgoalSpec
 
-    hits = HiTS("MultiInputPolicy", "Platforms-v1", subgoal_budget=4, seed=0)
-    assert hits.subgoal_spec is not None
-    traced = platforms_exploration.trace_episode(hits, gym.make("Platforms-v1"), seed=0)
+    class RecordingEnv(gym.Wrapper):
+        """Keeps every observation of the episode, the reset's first."""
+
+        def reset(self, **kwargs: Any) -> Any:
+            observation, info = self.env.reset(**kwargs)
+            self.observations = [observation["observation"]]
+            return observation, info
+
+        def step(self, action: Any) -> Any:
+            result = self.env.step(action)
+            self.observations.append(result[0]["observation"])
+            return result
+
+    env = RecordingEnv(gym.make("Platforms-v1"))
+    spec = env.unwrapped.subgoal_spec
+    # Thresholds of 10 exceed the subgoal box's diameter: every timed subgoal is achieved.
+    spec = SubgoalSpec(spec.space, thresholds=thresholds, groups=[[0, 1], [2, 3]], indices=[0, 1, 2, 3])
+    hits = HiTS("MultiInputPolicy", "Platforms-v1", subgoal_spec=spec, subgoal_budget=4, seed=0)
+    subgoals_returned: list[np.ndarray] = []  # the subgoal in the state predict returned at each step
+    predict = hits.predict
+
+    def recording_predict(*args: Any, **kwargs: Any) -> Any:
+        action, state = predict(*args, **kwargs)
+        subgoals_returned.append(state[0][0].copy())
+        return action, state
+
+    monkeypatch.setattr(hits, "predict", recording_predict)
+    traced = platforms_exploration.trace_episode(hits, env, seed=0)
     assert len(traced) == 4 and traced[0].emitted_step == 0
     for entry, following in zip(traced, [*traced[1:], None]):
         assert entry.due_step == entry.emitted_step + max(1, int(np.ceil(entry.delta_t)))
         if following is not None:  # the next subgoal is emitted at the step this one is due
             assert following.emitted_step == entry.due_step
-        assert entry.achieved_subgoal is not None
-        expected = hits.subgoal_spec.is_achieved(entry.achieved_subgoal[None], entry.subgoal[None])[0]
-        assert entry.achieved == bool(expected)
+        # The subgoal pursued over the whole segment, and the ball's state after the segment's last step.
+        for step in range(entry.emitted_step, entry.due_step):
+            np.testing.assert_array_equal(subgoals_returned[step], entry.subgoal)
+        ball = spec.achieved_subgoal(env.observations[entry.due_step][None])
+        np.testing.assert_array_equal(entry.achieved_subgoal, ball[0])
+        assert entry.achieved == bool(spec.is_achieved(ball, entry.subgoal[None])[0])
+    if thresholds[0] == 10.0:
+        assert all(entry.achieved for entry in traced)
     lines = platforms_exploration.trace_lines(traced, seed=0)
     assert len(lines) == 4 + 4 and lines[4].startswith(f"| 0 | ({traced[0].subgoal[0]:.2f}, ")
 
