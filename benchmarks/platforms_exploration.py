@@ -28,6 +28,8 @@ deterministic): what the higher level asks for, and where the ball is when each 
 With ``--replay`` it also counts, in the run's lower-level replay buffer (``benchmarks/checkpoints/``, not in git),
 the share of stored transitions whose ball position lies in each stage's region.
 
+Its envs are made with the keyword arguments the run was trained with (``--env-kwarg``, in the run's JSON).
+
 The file also gives the env's boarding window, no learner involved: the ball waits k = 0 … 129 steps at the
 start, then rolls right at full force until it is over the pit (and is then held near the elevator's middle);
 the launches after which it rides the elevator up (rather than rolling into the pit beneath it or bouncing off
@@ -46,6 +48,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from sb3_hits_envs.platforms import DT
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+
+import reproduce
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -282,7 +288,9 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(
             f"No checkpoint at {model_path}: name a HiTS run of benchmarks/results/Platforms-v1 (e.g. hits_seed0)."
         )
-    model = HiTS.load(model_path, env=gym.make("Platforms-v1"))
+    # The run's own env: some variants change its constructor's arguments (``--env-kwarg``).
+    env_kwargs = reproduce.recorded_env_kwargs("Platforms-v1", args.run)
+    model = HiTS.load(model_path, env=gym.make("Platforms-v1", **env_kwargs))
     shares: dict[str, dict[str, float]] = {}
     for source in args.sources:
         # Each source draws from its own seeded generators, whichever sources run before it.
@@ -290,7 +298,7 @@ def main(argv: list[str] | None = None) -> None:
         th.manual_seed(args.seed)
         counts = dict.fromkeys(STAGES, 0)
         missed = timed_out = 0
-        env = gym.make("Platforms-v1")
+        env = gym.make("Platforms-v1", **env_kwargs)
         for episode in range(args.episodes):
             seed = args.seed * 100_000 + episode
             reached, episode_missed, episode_timed_out = run_episode(model, env, source, seed, rng)
@@ -319,7 +327,8 @@ def main(argv: list[str] | None = None) -> None:
         lines += ["| region | share |", "|---|---|"] + [f"| {name} | {share:.5f} |" for name, share in replay.items()]
     if args.trace:
         trace_seed = args.seed * 100_000
-        lines += ["", *trace_lines(trace_episode(model, gym.make("Platforms-v1"), trace_seed), trace_seed)]
+        traced = trace_episode(model, gym.make("Platforms-v1", **env_kwargs), trace_seed)
+        lines += ["", *trace_lines(traced, trace_seed)]
     boarded = boarding_window()
     waits, phases = [wait for wait, _ in boarded], sorted(phase for _, phase in boarded)
     window = (

@@ -6,7 +6,8 @@ higher level (it does not ask for them) shows when the higher level is replaced 
 controller of ``sb3_hits_envs.platforms`` solves the task, and its trajectory, cut at the end of each of its stages
 (and wherever a stage is longer than ``--max-gap`` steps), gives timed subgoals ``(position, velocity, Δt)``. The
 trained lower level then runs on its own, deterministic, one subgoal after the other. If it has not reached the goal
-when the script has, it gets the last subgoal once more with Δt_max.
+when the script has, it gets the last subgoal once more with Δt_max. Script and lower level run in the env the run
+was trained with (its ``--env-kwarg``, in the run's JSON).
 
     python benchmarks/platforms_oracle.py --run hits_seed0
 
@@ -20,9 +21,13 @@ import argparse
 import pathlib
 import sys
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+
+import reproduce
 
 if TYPE_CHECKING:
     from sb3_hits import HiTS
@@ -49,13 +54,18 @@ class OracleEpisode:
     subgoals: list[tuple[int, str, float, float]]
 
 
-def scripted_reference(seed: int) -> Reference:
-    """Run the scripted controller for one episode of Platforms-v1."""
+def scripted_reference(seed: int, env_kwargs: dict[str, Any] | None = None) -> Reference:
+    """
+    Run the scripted controller for one episode of Platforms-v1.
+
+    :param seed: the env seed
+    :param env_kwargs: keyword arguments of the env's constructor (a run's ``--env-kwarg``)
+    """
     import gymnasium as gym
 
     from sb3_hits_envs.platforms import ScriptedController
 
-    env = gym.make("Platforms-v1")
+    env = gym.make("Platforms-v1", **(env_kwargs or {}))
     observation, _ = env.reset(seed=seed)
     controller = ScriptedController()
     states, stages = [], []
@@ -108,7 +118,9 @@ def check_waypoints(steps: list[int], reference_length: int, delta_t_max: float)
         raise ValueError(f"Waypoints {steps} ask for a Δt of {max(gaps)}, above the run's Δt_max of {delta_t_max:g}.")
 
 
-def run_oracle(model: HiTS, reference: Reference, seed: int, steps: list[int]) -> OracleEpisode:
+def run_oracle(
+    model: HiTS, reference: Reference, seed: int, steps: list[int], env_kwargs: dict[str, Any] | None = None
+) -> OracleEpisode:
     """
     Run the trained lower level on the reference's timed subgoals (deterministic).
 
@@ -116,11 +128,12 @@ def run_oracle(model: HiTS, reference: Reference, seed: int, steps: list[int]) -
     :param reference: the scripted episode of the same env seed
     :param seed: the env seed
     :param steps: steps of the reference whose states are the subgoals, each due right after its step
+    :param env_kwargs: keyword arguments of the env's constructor (the reference's)
     :return: the episode's outcome
     """
     import gymnasium as gym
 
-    env = gym.make("Platforms-v1")
+    env = gym.make("Platforms-v1", **(env_kwargs or {}))
     observation, _ = env.reset(seed=seed)
     assert model.delta_t_max is not None
     delta_t_max = float(model.delta_t_max)
@@ -205,12 +218,14 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(
             f"No checkpoint at {model_path}: name a HiTS run of benchmarks/results/Platforms-v1 (e.g. hits_seed0)."
         )
-    model = HiTS.load(model_path, env=gym.make("Platforms-v1"))
+    # The run's own env: some variants change its constructor's arguments (``--env-kwarg``).
+    env_kwargs = reproduce.recorded_env_kwargs("Platforms-v1", args.run)
+    model = HiTS.load(model_path, env=gym.make("Platforms-v1", **env_kwargs))
     if args.max_gap > model.delta_t_max:
         sys.exit(f"--max-gap {args.max_gap} exceeds the run's Δt_max of {model.delta_t_max:g} steps.")
     episodes, script_steps = {}, {}
     for seed in args.seeds:
-        reference = scripted_reference(seed)
+        reference = scripted_reference(seed, env_kwargs)
         script_steps[seed] = len(reference.stages)
         last = len(reference.stages) - 1
         steps = [
@@ -220,7 +235,7 @@ def main(argv: list[str] | None = None) -> None:
             check_waypoints(steps, len(reference.stages), model.delta_t_max)
         except ValueError as error:
             sys.exit(str(error))
-        episodes[seed] = run_oracle(model, reference, seed, steps)
+        episodes[seed] = run_oracle(model, reference, seed, steps, env_kwargs)
         episode = episodes[seed]
         print(
             f"env seed {seed}: script solves at step {script_steps[seed]}; lower level "

@@ -291,6 +291,18 @@ def run_paths(algo: str, env_id: str, seed: int, tag: str = "") -> tuple[pathlib
     return RESULTS / env_id / "checkpoints" / name, RESULTS / env_id / f"{name}.csv"
 
 
+def recorded_env_kwargs(env_id: str, run: str) -> dict[str, Any]:
+    """
+    The env keyword arguments a run was trained with, from its JSON record.
+
+    :param env_id: the run's env, e.g. ``Platforms-v1``
+    :param run: the run's name, e.g. ``hits-origvelocity_seed1``
+    :return: the keyword arguments (empty for a run made with the env's defaults or without a record)
+    """
+    record = RESULTS / env_id / f"{run}.json"
+    return json.loads(record.read_text()).get("env_kwargs", {}) if record.exists() else {}
+
+
 def resume_note_path(folder: pathlib.Path) -> pathlib.Path:
     """Where a run notes each resume without its replay buffers: ``<run>.resumes.txt`` beside its CSV."""
     return folder.parent.parent / f"{folder.name}{RESUME_NOTE_SUFFIX}"

@@ -411,6 +411,28 @@ def test_oracle_reference_is_the_scripted_solution() -> None:
     assert abs(reference.states[-1][1] - 0.45) < 0.01 and -0.65 < reference.states[-1][0] < -0.35
 
 
+def test_platforms_inspections_use_the_env_the_run_was_trained_with(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    (tmp_path / "Platforms-v1").mkdir()
+    record = {"algo": "hits", "env": "Platforms-v1", "env_kwargs": {"original_platform1_velocity": True}}
+    (tmp_path / "Platforms-v1" / "hits-origvelocity_seed1.json").write_text(json.dumps(record))
+    (tmp_path / "Platforms-v1" / "hits_seed0.json").write_text(json.dumps({"algo": "hits", "env": "Platforms-v1"}))
+    assert reproduce.recorded_env_kwargs("Platforms-v1", "hits-origvelocity_seed1") == {
+        "original_platform1_velocity": True
+    }
+    assert reproduce.recorded_env_kwargs("Platforms-v1", "hits_seed0") == {}
+    assert reproduce.recorded_env_kwargs("Platforms-v1", "hits_seed9") == {}
+    # platform1's velocity only acts once the ball touches it: the script's two episodes agree until then.
+    default = platforms_oracle.scripted_reference(seed=0)
+    original = platforms_oracle.scripted_reference(seed=0, env_kwargs={"original_platform1_velocity": True})
+    before_platform1 = default.stages.index("transfer")
+    np.testing.assert_array_equal(default.states[:before_platform1], original.states[:before_platform1])
+    common = min(len(default.stages), len(original.stages))
+    assert not np.array_equal(default.states[:common], original.states[:common])
+
+
 def test_resumed_runs_keep_the_squashed_critic_loss_they_started_with() -> None:
     import gymnasium as gym
     from stable_baselines3 import SAC
