@@ -20,9 +20,10 @@ and needs a ``--tag``. Overrides, ``--learner`` and ``--hyperparams`` shape new 
 with the settings saved in its model (and says so if the command asks for others). ``report`` reads every run's
 CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds, ``curves.png``),
 each seed's curve (``seeds.png``, the paper's Fig. S2), each hierarchy seed's training subgoal achievement rate
-(``subgoals.png``, for runs that logged it) and a markdown table; ``overview`` draws every env's main
-runs in one figure (``benchmarks/results/overview.png``); ``learners`` compares an algorithm's runs trained with
-FastSAC and with SB3's SAC (``<env>/learners.png`` and ``learners.md``).
+(``subgoals.png``, for runs that logged it) and a markdown table; ``overview`` draws every env's runs
+that the README's Status table reports in one figure (``benchmarks/results/overview.png``); ``learners``
+compares an algorithm's runs trained with FastSAC and with SB3's SAC (``<env>/learners.png`` and
+``learners.md``).
 """
 
 from __future__ import annotations
@@ -84,6 +85,16 @@ PAPER_MINUTES_PER_1E5 = {
 }
 PAPER_MINUTES_PER_1E5["PlatformsBox2D-v1"] = PAPER_MINUTES_PER_1E5["Platforms-v1"]
 PAPER_MINUTES_PER_1E5["Tennis2DBox2D-v1"] = PAPER_MINUTES_PER_1E5["Tennis2D-v1"]
+# The overview's algorithms and their colours.
+OVERVIEW_ALGOS = {"hits": "tab:blue", "hac": "tab:orange", "hac_time": "tab:green", "sac": "tab:red"}
+# Where the README's Status table reports tagged runs (``--tag``) rather than the yml's settings: the released
+# code's testing (``released``) on Platforms and Tennis2D, and on Platforms the best setting measured beside it.
+OVERVIEW_TAGS: dict[str, dict[str, list[str]]] = {
+    "Platforms-v1": {"hits": ["released", "copies"]},
+    "PlatformsBox2D-v1": {"hits": ["released"]},
+    "Tennis2D-v1": {"hits": ["released"]},
+    "Tennis2DBox2D-v1": {"hits": ["released"]},
+}
 
 
 def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> dict[str, Any]:
@@ -728,34 +739,56 @@ def mean_curve(seeds: Mapping[Any, list[dict[str, float]]], metric: str) -> tupl
     return steps, values.mean(axis=0), values.std(axis=0)
 
 
+def overview_runs(
+    env_id: str, runs: Mapping[str, dict[int, list[dict[str, float]]]]
+) -> list[tuple[str, str, dict[int, list[dict[str, float]]]]]:
+    """
+    The runs of an env that the overview draws: those the README's Status table reports.
+
+    :param env_id: the env
+    :param runs: ``{run name without seed: {seed: rows}}`` (:func:`read_runs`)
+    :return: ``(run name, algorithm, seeds)`` per drawn run, by algorithm, then in :data:`OVERVIEW_TAGS` order
+    """
+    drawn = []
+    for algo in OVERVIEW_ALGOS:
+        for tag in OVERVIEW_TAGS.get(env_id, {}).get(algo, [""]):
+            name = f"{algo}-{tag}" if tag else algo
+            if name in runs:
+                drawn.append((name, algo, runs[name]))
+    return drawn
+
+
 def overview() -> None:
     """
     Write ``benchmarks/results/overview.png``: one panel per env with runs (the paper's Fig. 4 layout).
 
-    Only the main runs (untagged) are drawn, with the paper's final value as a dotted line per algorithm.
+    Per env it draws the runs the README's Status table reports (:func:`overview_runs`), with the paper's final
+    value as a dotted line per algorithm.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs_by_env = {env_id: read_runs(env_id) for env_id in PAPER}
-    env_ids = [env_id for env_id, runs in runs_by_env.items() if runs]
+    drawn_by_env = {env_id: overview_runs(env_id, read_runs(env_id)) for env_id in PAPER}
+    env_ids = [env_id for env_id, drawn in drawn_by_env.items() if drawn]
     if not env_ids:
         raise SystemExit(f"No runs under {RESULTS}.")
-    colors = {"hits": "tab:blue", "hac": "tab:orange", "hac_time": "tab:green", "sac": "tab:red"}
     figure, axes = plt.subplots(1, len(env_ids), figsize=(4.2 * len(env_ids), 3.4), squeeze=False)
     for axis, env_id in zip(axes[0], env_ids):
         metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
         paper_steps, paper_values = PAPER[env_id]
-        for algo, seeds in sorted(runs_by_env[env_id].items()):
-            if algo not in colors:  # tagged variants (other learners, sweeps) stay in the env's own report
-                continue
+        lines_of_algo: dict[str, int] = {}
+        for name, algo, seeds in drawn_by_env[env_id]:
+            color = OVERVIEW_ALGOS[algo]
+            style = ("-", "--", "-.")[lines_of_algo.get(algo, 0) % 3]  # an algorithm's second setting is dashed
+            lines_of_algo[algo] = lines_of_algo.get(algo, 0) + 1
             steps, mean, std = mean_curve(seeds, metric)
-            axis.plot(steps, mean, color=colors[algo], label=f"{algo} ({len(seeds)})")
-            axis.fill_between(steps, mean - std, mean + std, color=colors[algo], alpha=0.2)
+            axis.plot(steps, mean, color=color, ls=style, label=f"{name} ({len(seeds)})")
+            axis.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15)
+        for algo in lines_of_algo:
             if algo in paper_values:
-                axis.axhline(paper_values[algo], color=colors[algo], ls=":", lw=1)
+                axis.axhline(paper_values[algo], color=OVERVIEW_ALGOS[algo], ls=":", lw=1)
         axis.set(title=f"{env_id} (dotted: paper at {paper_steps:.2g})", xlabel="env steps")
         axis.set_ylabel(metric.replace("_", " "))
         axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))

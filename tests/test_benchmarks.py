@@ -357,6 +357,22 @@ def test_mean_curve_lines_runs_up_by_step_not_by_row() -> None:
         reproduce.mean_curve({0: seeds[0][:1], 1: seeds[1]}, "m")
 
 
+def test_overview_draws_the_runs_the_status_table_reports() -> None:
+    rows = [{"steps": 1000.0, "success_rate": 0.0}]
+    names = ["hits", "hits-released", "hits-copies", "hits-ent2", "hac", "hac-sb3sac", "sac-x"]
+    runs = {name: {seed: rows for seed in range(len(name))} for name in names}
+    # Platforms: the released code's testing and the stored copies for HiTS, untagged baselines; no sac run.
+    drawn = reproduce.overview_runs("Platforms-v1", runs)
+    assert [(name, algo, len(seeds)) for name, algo, seeds in drawn] == [
+        ("hits-released", "hits", 13),
+        ("hits-copies", "hits", 11),
+        ("hac", "hac", 3),
+    ]
+    # Elsewhere every algorithm's untagged runs.
+    assert [name for name, _, _ in reproduce.overview_runs("Drawbridge-v1", runs)] == ["hits", "hac"]
+    assert reproduce.overview_runs("Tennis2D-v1", {"hits": runs["hits"]}) == []
+
+
 def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_steps(
     tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
