@@ -141,6 +141,11 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
     results = reproduce.RESULTS / env_id / folder
     record = json.loads((results / f"{run}.json").read_text())
     checkpoint = results / "checkpoints" / run
+    if not reproduce.buffer_path(checkpoint).exists():
+        raise SystemExit(
+            f"{run} has no replay buffers at {reproduce.buffer_path(checkpoint)}: they stay on the machine that "
+            "trained the run (not in git). Inspect a run trained on this machine."
+        )
     model = reproduce.load_checkpoint(record["algo"], env_id, checkpoint, record.get("learner", "SAC"))
     learner = model.levels[-1]
     # After the checkpoint's RNG states: SB3's buffers sample from NumPy's global generator.

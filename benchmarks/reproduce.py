@@ -11,8 +11,9 @@ and, for hierarchies, the share of the last 100 timed subgoals the lower level a
 checkpoints after every evaluation: model, replay buffers, evaluation log and RNG states. Started
 again with the same arguments, a run continues where its last checkpoint stopped (the episode that was running
 is lost). Models and RNG states are committed under ``benchmarks/results/<env>/checkpoints/``; replay buffers stay
-in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers and
-says so in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``sb3_hits/hyperparams/``
+in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers (a
+hierarchy's trained levels refill them for their ``learning_starts`` steps before they train again) and says so
+in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``sb3_hits/hyperparams/``
 (``--hyperparams`` to choose another file). New runs train every level with :class:`~sb3_hits.FastSAC`
 (``--learner SAC`` for SB3's own; ``--tag`` names such a variant ``<algo>-<tag>_seed<k>``); ``--set KEY=VALUE``
 overrides one hyperparameter of the file (dotted keys reach nested ones: ``--set learner_kwargs.batch_size=256``)
@@ -367,7 +368,10 @@ def recover_checkpoint(folder: pathlib.Path) -> None:
 def load_checkpoint(
     algo: str, env_id: str, folder: pathlib.Path, learner: str, env_kwargs: dict[str, Any] | None = None
 ) -> Any:
-    """Restore a model (SAC+HER as the ``learner`` class it was trained with), its replay buffers and RNG states."""
+    """
+    Restore a model (SAC+HER as the ``learner`` class it was trained with), its RNG states and, where this machine
+    has them (:func:`buffer_path`), its replay buffers.
+    """
     import gymnasium as gym
     import torch as th
 
@@ -382,19 +386,43 @@ def load_checkpoint(
         "sac": learner_class_named(learner),
     }
     model = model_classes[algo].load(folder / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
-    buffers = buffer_path(folder)
-    if buffers.exists():
-        model.load_replay_buffer(buffers)
-    else:
-        # A fresh clone has the model but not the buffers: go on with empty ones, and say so in the results.
-        with resume_note_path(folder).open("a") as handle:
-            handle.write(f"{model.num_timesteps}: resumed without replay buffers (a fresh machine)\n")
-        print(f"{folder.name}: no replay buffers at {buffers}; resuming with empty buffers", flush=True)
+    if buffer_path(folder).exists():  # a fresh clone has the model but not the buffers: they stay empty
+        model.load_replay_buffer(buffer_path(folder))
     rng = pickle.loads((folder / "rng.pkl").read_bytes())
     np.random.set_state(rng["numpy"])  # noqa: NPY002
     th.set_rng_state(rng["torch"])
     random.setstate(rng["python"])
     return model
+
+
+def start_refill(model: Any) -> dict[int, int]:
+    """
+    Let a hierarchy resumed without its replay buffers refill them before its levels train again.
+
+    On empty buffers a level would spend its gradient steps on its first few transitions, which is why a run
+    starts with ``learning_starts`` steps without training. Each level waits its ``learning_starts`` again and
+    acts with its trained policy meanwhile (not uniformly at random: it is trained). The change lasts for this
+    process only: a hierarchy rebuilds its levels' warm-up settings from its arguments when it is loaded.
+    SAC+HER trains at once, as before (SB3's warm-up acts uniformly at random).
+
+    :param model: the resumed model
+    :return: each level's own ``learning_starts`` (empty for SAC+HER)
+    """
+    refill = {}
+    for index, learner in enumerate(getattr(model, "levels", [])):
+        refill[index] = learner._hierarchy_learning_starts
+        learner._hierarchy_learning_starts = model.num_timesteps + learner._hierarchy_learning_starts
+        learner._hierarchy_uniform_warmup = False
+    return refill
+
+
+def note_resume_without_buffers(model: Any, folder: pathlib.Path, refill_steps: dict[int, int]) -> None:
+    """Say in the run's results (``<run>.resumes.txt``) that it went on from empty buffers, and how."""
+    refill = max(refill_steps.values(), default=0)
+    how = f"; its trained levels refilled them for {refill} steps before training" if refill else ""
+    with resume_note_path(folder).open("a") as handle:
+        handle.write(f"{model.num_timesteps}: resumed without replay buffers (a fresh machine){how}\n")
+    print(f"{folder.name}: no replay buffers at {buffer_path(folder)}; resuming with empty buffers{how}", flush=True)
 
 
 def run_seed(job: dict[str, Any]) -> str:
@@ -415,6 +443,8 @@ def run_seed(job: dict[str, Any]) -> str:
         env_kwargs = record.get("env_kwargs", {})
         # Runs recorded before FastSAC existed ran on SB3's SAC.
         model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"), env_kwargs)
+        if not buffer_path(folder).exists():
+            note_resume_without_buffers(model, folder, start_refill(model))
         # A model keeps its levels' squashed-critic loss only through its constructor's arguments: restore it.
         set_critic_losses(model, record.get("squashed_critic_loss"))
         set_hindsight_sampling(model, record.get("hindsight_sampling"))
@@ -692,10 +722,17 @@ def resume_notes(env_id: str) -> list[str]:
         "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
     ]
     for note in notes:
-        steps = sorted(int(line.split(":")[0]) for line in note.read_text().splitlines() if line.strip())
+        resumes = sorted(resume_of(line) for line in note.read_text().splitlines() if line.strip())
         run = note.name.removesuffix(RESUME_NOTE_SUFFIX)
-        lines.append(f"- `{run}` at {'; '.join(f'{step:,}' for step in steps)} steps")
+        lines.append(f"- `{run}` at {'; '.join(f'{step:,}{how}' for step, how in resumes)} steps")
     return lines
+
+
+def resume_of(line: str) -> tuple[int, str]:
+    """The steps of one line of ``<run>.resumes.txt`` and, for a refill before training, how long it was."""
+    steps, _, text = line.partition(":")
+    refill = text.partition("refilled them for ")[2].split(" ")[0]
+    return int(steps), f" (refilled for {int(refill):,} steps before training)" if refill else ""
 
 
 def first_success(rows: list[dict[str, float]]) -> str:

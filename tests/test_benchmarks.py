@@ -338,6 +338,53 @@ def test_hac_and_sac_runs_resume_with_their_replay_buffers(
     assert not reproduce.resume_note_path(folder).exists()  # no "resumed without buffers"
 
 
+def test_a_hierarchy_resumed_without_buffers_refills_them_before_it_trains(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path / "results")
+    monkeypatch.setattr(reproduce, "CHECKPOINTS", tmp_path / "checkpoints")
+    job = {
+        "algo": "hits", "env": "MomentumGate-v1", "seed": 0, "steps": 200, "eval_every": 100, "eval_episodes": 1,
+        "tag": "", "overrides": ["learner_kwargs.learning_starts=150"], "hyperparams": None, "learner": "FastSAC",
+    }  # fmt: skip
+    reproduce.run_seed(job)
+    folder, _ = reproduce.run_paths("hits", "MomentumGate-v1", 0)
+    reproduce.buffer_path(folder).unlink()  # a fresh machine: the model and RNG states, no buffers
+    updates_at_learn: list[tuple[int, list[int], list[bool]]] = []
+    load_checkpoint = reproduce.load_checkpoint
+
+    def recording_load(*args: Any) -> Any:
+        model = load_checkpoint(*args)
+        learn = model.learn
+
+        def recording_learn(*learn_args: Any, **learn_kwargs: Any) -> Any:
+            levels = model.levels
+            starts = [level._hierarchy_learning_starts for level in levels]
+            before = [level._n_updates for level in levels]
+            result = learn(*learn_args, **learn_kwargs)
+            changed = [level._n_updates > count for level, count in zip(levels, before)]
+            updates_at_learn.append((model.num_timesteps, starts, changed))
+            return result
+
+        model.learn = recording_learn
+        return model
+
+    monkeypatch.setattr(reproduce, "load_checkpoint", recording_load)
+    reproduce.run_seed({**job, "steps": 400})
+    # From 200 steps both levels wait 150 more: no gradient step up to 300. The episode ending at 400 trains the
+    # lower level (a level trains at the end of each 100-step episode once the steps reach learning_starts).
+    assert [(steps, starts) for steps, starts, _ in updates_at_learn] == [(300, [350, 350]), (400, [350, 350])]
+    assert updates_at_learn[0][2] == [False, False] and updates_at_learn[1][2][0]
+    # Loaded again, the levels have the run's own warm-up.
+    model = reproduce.load_checkpoint("hits", "MomentumGate-v1", folder, "FastSAC")
+    assert [level._hierarchy_learning_starts for level in model.levels] == [150, 150]
+    assert [level._hierarchy_uniform_warmup for level in model.levels] == [True, True]
+    note = reproduce.resume_note_path(folder).read_text()
+    refilled = "its trained levels refilled them for 150 steps before training"
+    assert note == f"200: resumed without replay buffers (a fresh machine); {refilled}\n"
+    assert reproduce.resume_of(note.strip()) == (200, " (refilled for 150 steps before training)")
+
+
 def test_first_success_is_the_first_evaluation_with_a_success() -> None:
     rows = [{"steps": 20000.0, "success_rate": 0.0}, {"steps": 40000.0, "success_rate": 0.1}]
     rows.append({"steps": 60000.0, "success_rate": 0.0})
