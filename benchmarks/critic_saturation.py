@@ -146,7 +146,9 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
             f"{run} has no replay buffers at {reproduce.buffer_path(checkpoint)}: they stay on the machine that "
             "trained the run (not in git). Inspect a run trained on this machine."
         )
-    model = reproduce.load_checkpoint(record["algo"], env_id, checkpoint, record.get("learner", "SAC"))
+    model = reproduce.load_checkpoint(
+        record["algo"], env_id, checkpoint, record.get("learner", "SAC"), record.get("env_kwargs", {})
+    )
     learner = model.levels[-1]
     # After the checkpoint's RNG states: SB3's buffers sample from NumPy's global generator.
     th.manual_seed(0)

@@ -61,9 +61,11 @@ RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
 CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
 # Training-time windows (the last 100 training episodes / timed subgoals before the evaluation, as SB3's rollout
 # logs): empty in rows written before these columns existed, and the subgoal columns empty for SAC+HER.
+TRAINING_FIELDS = ("train_success_rate", "subgoal_achievement_rate", "mean_delta_t")
 # A run that resumed without its replay buffers says so, with the steps, in a file of this suffix beside its CSV.
 RESUME_NOTE_SUFFIX = ".resumes.txt"
-TRAINING_FIELDS = ("train_success_rate", "subgoal_achievement_rate", "mean_delta_t")
+# How such a note says that the trained levels refilled the buffers (followed by the steps).
+REFILL_NOTE = "its trained levels refilled them for "
 # The paper's Fig. 4 (mean over ~30 seeds; SPEC §4): {env: (steps, {algo: value})}.
 PAPER: dict[str, tuple[float, dict[str, float]]] = {
     "Platforms-v1": (5e6, {"hits": 0.86, "hac": 0.40, "hac_time": 0.03, "sac": 0.0}),
@@ -386,8 +388,9 @@ def load_checkpoint(
         "sac": learner_class_named(learner),
     }
     model = model_classes[algo].load(folder / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
-    if buffer_path(folder).exists():  # a fresh clone has the model but not the buffers: they stay empty
-        model.load_replay_buffer(buffer_path(folder))
+    buffers = buffer_path(folder)
+    if buffers.exists():  # a fresh clone has the model but not the buffers: they stay empty
+        model.load_replay_buffer(buffers)
     rng = pickle.loads((folder / "rng.pkl").read_bytes())
     np.random.set_state(rng["numpy"])  # noqa: NPY002
     th.set_rng_state(rng["torch"])
@@ -402,8 +405,10 @@ def start_refill(model: Any) -> dict[int, int]:
     On empty buffers a level would spend its gradient steps on its first few transitions, which is why a run
     starts with ``learning_starts`` steps without training. Each level waits its ``learning_starts`` again and
     acts with its trained policy meanwhile (not uniformly at random: it is trained). The change lasts for this
-    process only: a hierarchy rebuilds its levels' warm-up settings from its arguments when it is loaded.
-    SAC+HER trains at once, as before (SB3's warm-up acts uniformly at random).
+    process only: a hierarchy rebuilds its levels' warm-up settings from its arguments when it is loaded, so a
+    run stopped during the refill trains at once on the buffers it saved (runs here evaluate, and checkpoint, no
+    sooner than their ``learning_starts``). SAC+HER trains at once, as before (SB3's warm-up acts uniformly at
+    random).
 
     :param model: the resumed model
     :return: each level's own ``learning_starts`` (empty for SAC+HER)
@@ -417,9 +422,15 @@ def start_refill(model: Any) -> dict[int, int]:
 
 
 def note_resume_without_buffers(model: Any, folder: pathlib.Path, refill_steps: dict[int, int]) -> None:
-    """Say in the run's results (``<run>.resumes.txt``) that it went on from empty buffers, and how."""
+    """
+    Say in the run's results (``<run>.resumes.txt``) that it goes on from empty buffers, and how.
+
+    :param model: the resumed model
+    :param folder: the run's checkpoint folder
+    :param refill_steps: :func:`start_refill`'s steps per level (empty: no refill)
+    """
     refill = max(refill_steps.values(), default=0)
-    how = f"; its trained levels refilled them for {refill} steps before training" if refill else ""
+    how = f"; {REFILL_NOTE}{refill} steps before training" if refill else ""
     with resume_note_path(folder).open("a") as handle:
         handle.write(f"{model.num_timesteps}: resumed without replay buffers (a fresh machine){how}\n")
     print(f"{folder.name}: no replay buffers at {buffer_path(folder)}; resuming with empty buffers{how}", flush=True)
@@ -443,7 +454,7 @@ def run_seed(job: dict[str, Any]) -> str:
         env_kwargs = record.get("env_kwargs", {})
         # Runs recorded before FastSAC existed ran on SB3's SAC.
         model = load_checkpoint(algo, env_id, folder, record.get("learner", "SAC"), env_kwargs)
-        if not buffer_path(folder).exists():
+        if not buffer_path(folder).exists() and model.num_timesteps < job["steps"]:
             note_resume_without_buffers(model, folder, start_refill(model))
         # A model keeps its levels' squashed-critic loss only through its constructor's arguments: restore it.
         set_critic_losses(model, record.get("squashed_critic_loss"))
@@ -722,16 +733,21 @@ def resume_notes(env_id: str) -> list[str]:
         "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
     ]
     for note in notes:
-        resumes = sorted(resume_of(line) for line in note.read_text().splitlines() if line.strip())
+        resumes = sorted(parse_resume_line(line) for line in note.read_text().splitlines() if line.strip())
         run = note.name.removesuffix(RESUME_NOTE_SUFFIX)
         lines.append(f"- `{run}` at {'; '.join(f'{step:,}{how}' for step, how in resumes)} steps")
     return lines
 
 
-def resume_of(line: str) -> tuple[int, str]:
-    """The steps of one line of ``<run>.resumes.txt`` and, for a refill before training, how long it was."""
+def parse_resume_line(line: str) -> tuple[int, str]:
+    """
+    One line of ``<run>.resumes.txt`` (:func:`note_resume_without_buffers`) as the table gives it.
+
+    :param line: ``<steps>: resumed without replay buffers ...``
+    :return: the steps, and for a refill before training how long it was (``""`` without one)
+    """
     steps, _, text = line.partition(":")
-    refill = text.partition("refilled them for ")[2].split(" ")[0]
+    refill = text.partition(REFILL_NOTE)[2].split(" ")[0]
     return int(steps), f" (refilled for {int(refill):,} steps before training)" if refill else ""
 
 

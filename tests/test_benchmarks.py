@@ -382,7 +382,7 @@ def test_a_hierarchy_resumed_without_buffers_refills_them_before_it_trains(
     note = reproduce.resume_note_path(folder).read_text()
     refilled = "its trained levels refilled them for 150 steps before training"
     assert note == f"200: resumed without replay buffers (a fresh machine); {refilled}\n"
-    assert reproduce.resume_of(note.strip()) == (200, " (refilled for 150 steps before training)")
+    assert reproduce.parse_resume_line(note.strip()) == (200, " (refilled for 150 steps before training)")
 
 
 def test_first_success_is_the_first_evaluation_with_a_success() -> None:
@@ -407,7 +407,7 @@ def test_mean_curve_lines_runs_up_by_step_not_by_row() -> None:
 def test_overview_draws_the_runs_the_status_table_reports() -> None:
     rows = [{"steps": 1000.0, "success_rate": 0.0}]
     names = ["hits", "hits-released", "hits-copies", "hits-ent2", "hac", "hac-sb3sac", "sac-x"]
-    runs = {name: {seed: rows for seed in range(len(name))} for name in names}
+    runs = {name: {seed: rows for seed in range(len(name))} for name in names}  # seeds: the name's length
     # Platforms: the released code's testing and the stored copies for HiTS, untagged baselines; no sac run.
     drawn = reproduce.overview_runs("Platforms-v1", runs)
     assert [(name, algo, len(seeds)) for name, algo, seeds in drawn] == [
