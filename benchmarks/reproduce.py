@@ -735,7 +735,7 @@ def resume_notes(env_id: str) -> list[str]:
     for note in notes:
         resumes = sorted(parse_resume_line(line) for line in note.read_text().splitlines() if line.strip())
         run = note.name.removesuffix(RESUME_NOTE_SUFFIX)
-        lines.append(f"- `{run}` at {'; '.join(f'{step:,}{how}' for step, how in resumes)} steps")
+        lines.append(f"- `{run}` at {'; '.join(f'{step:,} steps{how}' for step, how in resumes)}")
     return lines
 
 

@@ -825,5 +825,5 @@ def test_the_table_names_runs_resumed_without_their_buffers(
     )
     assert reproduce.resume_notes("Env-v1")[1:] == [
         "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
-        "- `hac_seed0` at 20,000; 1,080,000 steps",
+        "- `hac_seed0` at 20,000 steps; 1,080,000 steps",
     ]
