@@ -272,15 +272,22 @@ def test_subgoal_figure_keeps_the_rows_and_runs_that_logged_subgoals(monkeypatch
     assert plotted == []
 
 
+def gate_run_job(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch, algo: str, steps: int, eval_every: int, override: str
+) -> dict[str, Any]:
+    """A short MomentumGate-v1 run of ``reproduce.run_seed`` whose results and buffers go under ``tmp_path``."""
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path / "results")
+    monkeypatch.setattr(reproduce, "CHECKPOINTS", tmp_path / "checkpoints")
+    return {
+        "algo": algo, "env": "MomentumGate-v1", "seed": 0, "steps": steps, "eval_every": eval_every,
+        "eval_episodes": 1, "tag": "", "overrides": [override], "hyperparams": None, "learner": "FastSAC",
+    }  # fmt: skip
+
+
 def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_columns(
     tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(reproduce, "RESULTS", tmp_path / "results")
-    monkeypatch.setattr(reproduce, "CHECKPOINTS", tmp_path / "checkpoints")
-    job = {
-        "algo": "hits", "env": "MomentumGate-v1", "seed": 0, "steps": 300, "eval_every": 150, "eval_episodes": 1,
-        "tag": "", "overrides": ["learner_kwargs.learning_starts=100"], "hyperparams": None, "learner": "FastSAC",
-    }  # fmt: skip
+    job = gate_run_job(tmp_path, monkeypatch, "hits", 300, 150, "learner_kwargs.learning_starts=100")
     reproduce.run_seed(job)
     folder, csv_path = reproduce.run_paths("hits", "MomentumGate-v1", 0)
     assert (folder / "model.zip").exists() and reproduce.buffer_path(folder).exists()
@@ -306,13 +313,8 @@ def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_co
 def test_hac_and_sac_runs_resume_with_their_replay_buffers(
     algo: str, tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(reproduce, "RESULTS", tmp_path / "results")
-    monkeypatch.setattr(reproduce, "CHECKPOINTS", tmp_path / "checkpoints")
     learning_starts = "learning_starts=100" if algo == "sac" else "learner_kwargs.learning_starts=100"
-    job = {
-        "algo": algo, "env": "MomentumGate-v1", "seed": 0, "steps": 200, "eval_every": 200, "eval_episodes": 1,
-        "tag": "", "overrides": [learning_starts], "hyperparams": None, "learner": "FastSAC",
-    }  # fmt: skip
+    job = gate_run_job(tmp_path, monkeypatch, algo, 200, 200, learning_starts)
     reproduce.run_seed(job)
     sizes_at_load: list[list[int]] = []
     load_checkpoint = reproduce.load_checkpoint
@@ -341,12 +343,7 @@ def test_hac_and_sac_runs_resume_with_their_replay_buffers(
 def test_a_hierarchy_resumed_without_buffers_refills_them_before_it_trains(
     tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(reproduce, "RESULTS", tmp_path / "results")
-    monkeypatch.setattr(reproduce, "CHECKPOINTS", tmp_path / "checkpoints")
-    job = {
-        "algo": "hits", "env": "MomentumGate-v1", "seed": 0, "steps": 200, "eval_every": 100, "eval_episodes": 1,
-        "tag": "", "overrides": ["learner_kwargs.learning_starts=150"], "hyperparams": None, "learner": "FastSAC",
-    }  # fmt: skip
+    job = gate_run_job(tmp_path, monkeypatch, "hits", 200, 100, "learner_kwargs.learning_starts=150")
     reproduce.run_seed(job)
     folder, _ = reproduce.run_paths("hits", "MomentumGate-v1", 0)
     reproduce.buffer_path(folder).unlink()  # a fresh machine: the model and RNG states, no buffers
