@@ -115,13 +115,15 @@ def batch_composition(buffer: HierarchicalReplayBuffer, n_samples: int, stored_c
     :param stored_copies: draw as a buffer holding ``min(k, m)`` hindsight copies of each transition
     :return: the three shares, summing to 1
     """
-    own = buffer.stored_copies
-    buffer.stored_copies = stored_copies
+    from sb3_hits.buffers import HindsightSampling
+
+    own = buffer.hindsight_sampling
+    buffer.hindsight_sampling = HindsightSampling.COPIES if stored_copies else HindsightSampling.TRANSITION
     try:
         buffer.check_sampling_options()
         batch_indices, _, relabel = buffer._sample_future_indices(buffer.draw_positions(n_samples))
     finally:
-        buffer.stored_copies = own
+        buffer.hindsight_sampling = own
     penalties = float(np.mean(~buffer.hindsight[batch_indices, 0]))
     relabeled = float(np.mean(relabel))
     return {"testing penalties": penalties, "relabeled": relabeled, "real goal": 1.0 - penalties - relabeled}

@@ -25,20 +25,27 @@ import argparse
 import copy
 import json
 import pathlib
+from typing import Any
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "MomentumGate-v1"
 RUNS = RESULTS / "hindsight_sampling.jsonl"
 EVAL_EVERY = 2_000
 N_EVAL_EPISODES = 20
-# {setting: {level's kwargs: its buffer options}}; an option not named keeps its default (False).
-SETTINGS: dict[str, dict[str, dict[str, bool]]] = {
-    "sb3": {},
-    "pairs": {"low_kwargs": {"future_pairs": True}},
-    "fractional": {"low_kwargs": {"fractional_time_left": True}},
-    "both": {"low_kwargs": {"future_pairs": True, "fractional_time_left": True}},
-    "copies": {"high_kwargs": {"stored_copies": True}},
+# {setting: {level's kwargs: its buffer options}}, each level's draw named (the defaults changed since these ran).
+SB3_DRAW = {"hindsight_sampling": "transition"}
+SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
+    "sb3": {"low_kwargs": SB3_DRAW, "high_kwargs": SB3_DRAW},
+    "pairs": {"low_kwargs": {"hindsight_sampling": "pair"}, "high_kwargs": SB3_DRAW},
+    "fractional": {"low_kwargs": {**SB3_DRAW, "fractional_time_left": True}, "high_kwargs": SB3_DRAW},
+    "both": {"low_kwargs": {"hindsight_sampling": "pair", "fractional_time_left": True}, "high_kwargs": SB3_DRAW},
+    "copies": {"low_kwargs": SB3_DRAW, "high_kwargs": {"hindsight_sampling": "copies"}},
 }
-COLUMNS = (("low_kwargs", "future_pairs"), ("low_kwargs", "fractional_time_left"), ("high_kwargs", "stored_copies"))
+# (level, option, its value when the setting does not name it)
+COLUMNS = (
+    ("low_kwargs", "hindsight_sampling", "transition"),
+    ("low_kwargs", "fractional_time_left", False),
+    ("high_kwargs", "hindsight_sampling", "transition"),
+)
 
 
 def run(setting: str, seed: int, steps: int) -> dict[str, object]:
@@ -84,12 +91,12 @@ def report() -> pathlib.Path:
         "",
         *commands,
         "",
-        "| setting | future_pairs | fractional_time_left | stored_copies (higher level) | seed "
+        "| setting | lower level's draw | fractional_time_left | higher level's draw | seed "
         "| success every 2k steps | best | seeds reaching 0.8 |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for setting, options in SETTINGS.items():
-        flags = " | ".join(str(options.get(level, {}).get(option, False)) for level, option in COLUMNS)
+        flags = " | ".join(str(options.get(level, {}).get(option, unset)) for level, option, unset in COLUMNS)
         runs = sorted((record for record in records if record["setting"] == setting), key=lambda r: r["seed"])
         reaching = sum(max(record["curve"]) >= 0.8 for record in runs)
         for record in runs:

@@ -56,6 +56,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 # resume; replay buffers (hundreds of MB at the paper's sizes) stay on this machine only.
 CHECKPOINTS = ROOT / "benchmarks" / "checkpoints"
 HYPERPARAMS = ROOT / "sb3_hits" / "hyperparams"
+# The SAC+HER baseline's buffer beyond the yml's HER settings: goals from strictly later transitions, drawn as
+# stored copies (the released one-level agent).
+SAC_HER_BUFFER = {"future_offset": 1, "hindsight_sampling": "copies"}
 # Envs whose objective is the return (the paper's Drawbridge and Ball in cup); the others report success.
 RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
 CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
@@ -239,8 +242,6 @@ def make_model(
 
     :param env_kwargs: keyword arguments of the env's constructor (e.g. ``original_platform1_velocity``)
     """
-    from stable_baselines3 import HerReplayBuffer
-
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, HiTS
 
@@ -252,18 +253,40 @@ def make_model(
         level_classes = [learner_class] * settings.get("n_levels", 2)
         return HAC("MultiInputPolicy", env, seed=seed, level_classes=level_classes, **settings)
     if algo == "sac":
-        import gymnasium as gym
-        from stable_baselines3.sac.policies import MultiInputPolicy
-
-        from sb3_hits.policies import negative_critic_policy
-
-        # SB3's HER buffer cannot sample before the first episode ends.
-        episode_length = gym.spec(env_id).max_episode_steps or 0
-        settings = {**settings, "learning_starts": max(settings.get("learning_starts", 100), episode_length)}
-        # The baseline's rewards are <= 0 too: the same log-sigmoid critic as the hierarchies (SPEC §1.4).
-        policy = negative_critic_policy(MultiInputPolicy)
-        return learner_class(policy, env, seed=seed, replay_buffer_class=HerReplayBuffer, **settings)
+        return make_sac_her(env_id, env, seed, settings, learner_class)
     raise ValueError(f"Unknown algo {algo!r}: use hits, hac, hac_time or sac.")
+
+
+def make_sac_her(
+    env_id: str, env: Any, seed: int, settings: dict[str, Any], learner_class: type[OffPolicyAlgorithm]
+) -> OffPolicyAlgorithm:
+    """
+    The SAC+HER baseline as the paper ran it: a one-level agent with a log-sigmoid critic (its rewards are ≤ 0, as
+    the hierarchies' levels) and the hierarchies' replay buffer: hindsight goals from strictly later transitions,
+    drawn as stored copies, restricted by the env's hindsight goal filter (Tennis2D: the second bounce).
+
+    :param env_id: the env's id
+    :param env: the env (its id or an instance)
+    :param seed: the seed
+    :param settings: the yml entry's settings (``replay_buffer_kwargs`` hold HER's k and strategy)
+    :param learner_class: FastSAC or SB3's SAC
+    """
+    import gymnasium as gym
+    from stable_baselines3.sac.policies import MultiInputPolicy
+
+    from sb3_hits.buffers import HierarchicalReplayBuffer
+    from sb3_hits.policies import negative_critic_policy
+
+    # The buffer cannot sample before the first episode ends.
+    episode_length = gym.spec(env_id).max_episode_steps or 0
+    buffer_kwargs = {**SAC_HER_BUFFER, **settings.get("replay_buffer_kwargs", {})}
+    settings = {
+        **settings,
+        "learning_starts": max(settings.get("learning_starts", 100), episode_length),
+        "replay_buffer_kwargs": buffer_kwargs,
+    }
+    policy = negative_critic_policy(MultiInputPolicy)
+    return learner_class(policy, env, seed=seed, replay_buffer_class=HierarchicalReplayBuffer, **settings)
 
 
 def evaluate(model: Any, env_id: str, n_episodes: int, env_kwargs: dict[str, Any] | None = None) -> tuple[float, float]:
@@ -517,31 +540,47 @@ def set_critic_losses(model: Any, losses: list[str | None] | None) -> None:
             learner.squashed_critic_loss = loss
 
 
-def hindsight_sampling(model: Any) -> list[dict[str, bool]]:
-    """Per learner, how its replay buffer draws hindsight goals (the options of ``HierarchicalReplayBuffer``)."""
-    from sb3_hits.buffers import SAMPLING_OPTIONS
+def hindsight_sampling(model: Any) -> list[dict[str, Any]]:
+    """Per learner, how its replay buffer draws hindsight goals (``hindsight_sampling``, ``fractional_time_left``)."""
+    records: list[dict[str, Any]] = []
+    for learner in learners_of(model):
+        buffer = learner.replay_buffer
+        sampling = getattr(buffer, "hindsight_sampling", None)
+        records.append(
+            {
+                "hindsight_sampling": sampling.value if sampling is not None else "transition",
+                "fractional_time_left": bool(getattr(buffer, "fractional_time_left", False)),
+            }
+        )
+    return records
 
-    return [
-        {option: bool(getattr(learner.replay_buffer, option, False)) for option in SAMPLING_OPTIONS}
-        for learner in learners_of(model)
-    ]
+
+def recorded_sampling(options: dict[str, Any]) -> str:
+    """The ``hindsight_sampling`` a run's record names, also in the boolean form of earlier records."""
+    if "hindsight_sampling" in options:
+        return str(options["hindsight_sampling"])
+    if options.get("stored_copies"):
+        return "copies"
+    return "pair" if options.get("future_pairs") else "transition"
 
 
-def set_hindsight_sampling(model: Any, sampling: list[dict[str, bool]] | None) -> None:
+def set_hindsight_sampling(model: Any, sampling: list[dict[str, Any]] | None) -> None:
     """
     Give a resumed model's buffers the hindsight sampling their run started with (also when the buffers were lost).
 
     :param model: the loaded model
     :param sampling: from the run's record; ``None`` for runs recorded before the options existed, which sampled
-        with all of them off
+        as SB3 does
     """
-    from sb3_hits.buffers import SAMPLING_OPTIONS
+    from sb3_hits.buffers import HierarchicalReplayBuffer, hindsight_sampling_from
 
     learners = learners_of(model)
     for learner, options in zip(learners, sampling if sampling is not None else [{}] * len(learners)):
-        for option in SAMPLING_OPTIONS:
-            if hasattr(learner.replay_buffer, option):
-                setattr(learner.replay_buffer, option, bool(options.get(option, False)))
+        buffer = learner.replay_buffer
+        if isinstance(buffer, HierarchicalReplayBuffer):
+            buffer.hindsight_sampling = hindsight_sampling_from(recorded_sampling(options))
+            buffer.fractional_time_left = bool(options.get("fractional_time_left", False))
+            buffer.check_sampling_options()
 
 
 def warn_if_settings_differ(record: dict[str, Any], job: dict[str, Any]) -> None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
+from enum import Enum
 from typing import Any
 
 import numpy as np
@@ -23,10 +25,90 @@ GoalFilterFn = Callable[[np.ndarray], np.ndarray]
 
 # Draws per batch entry when looking for a future transition whose achieved goal passes the goal filter.
 _FILTERED_GOAL_DRAWS = 8
+# Mask cells per chunk when drawing exactly among the accepted goals of episodes.
+_ACCEPTED_GOAL_CELLS = 1 << 20
 
 TIME_LEFT_KEY = "time_left"
-# Options of how a buffer draws its batches and hindsight goals (all off: SB3's HER).
-SAMPLING_OPTIONS = ("future_pairs", "fractional_time_left", "stored_copies")
+
+
+class HindsightSampling(Enum):
+    """
+    How a buffer draws the (transition, hindsight goal) entries of its batches, in the style of SB3's
+    :class:`~stable_baselines3.her.goal_selection_strategy.GoalSelectionStrategy`.
+
+    - ``TRANSITION`` (SB3's HER): a transition uniformly, then, with probability ``k / (k + 1)``, one of its
+      future goals.
+    - ``PAIR``: (transition, future goal) pairs uniformly among all pairs of an episode, as a buffer storing about
+      ``2k(n - i)/n`` relabeled copies of the ``i``-th of ``n`` transitions would.
+    - ``COPIES``: entries uniformly from a buffer that would store ``min(k, m)`` relabeled copies beside each
+      transition (``m``: the transitions it may take a goal from): transitions without hindsight (testing
+      penalties) weigh 1 instead of ``1 + min(k, m)``, so they make up a smaller share of the batches.
+    """
+
+    TRANSITION = "transition"
+    PAIR = "pair"
+    COPIES = "copies"
+
+
+def hindsight_sampling_from(value: HindsightSampling | str) -> HindsightSampling:
+    """
+    A :class:`HindsightSampling` from itself or its name, with a clear error.
+
+    :param value: ``"transition"``, ``"pair"``, ``"copies"`` or the enum member
+    """
+    if isinstance(value, HindsightSampling):
+        return value
+    try:
+        return HindsightSampling(str(value).lower())
+    except ValueError:
+        choices = ", ".join(repr(member.value) for member in HindsightSampling)
+        raise ValueError(f"hindsight_sampling={value!r} is not one of {choices}.") from None
+
+
+def deprecated_sampling_flags(
+    future_pairs: bool | None, stored_copies: bool | None, where: str
+) -> HindsightSampling | None:
+    """
+    The :class:`HindsightSampling` that the boolean options of earlier versions (``future_pairs``,
+    ``stored_copies``) asked for, with a deprecation warning; ``None`` if neither was given.
+
+    :param future_pairs: the old ``future_pairs`` flag (``None``: not given)
+    :param stored_copies: the old ``stored_copies`` flag (``None``: not given)
+    :param where: where they were given, for the messages
+    """
+    if future_pairs is None and stored_copies is None:
+        return None
+    warnings.warn(
+        f"`future_pairs` and `stored_copies` ({where}) are deprecated: use hindsight_sampling='pair' or 'copies' "
+        "(or 'transition', SB3's draw).",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    if future_pairs and stored_copies:
+        raise ValueError("`stored_copies` and `future_pairs` are two ways of drawing hindsight goals; set one.")
+    if stored_copies:
+        return HindsightSampling.COPIES
+    if future_pairs:
+        return HindsightSampling.PAIR
+    return HindsightSampling.TRANSITION
+
+
+# A level's options of how its buffer draws batches and hindsight goals.
+SAMPLING_OPTIONS = ("hindsight_sampling", "fractional_time_left")
+# Their names in earlier versions, still accepted (with a deprecation warning).
+DEPRECATED_SAMPLING_OPTIONS = ("future_pairs", "stored_copies")
+
+
+def _env_goal_filter(env: VecEnv | None) -> GoalFilterFn | None:
+    """The ``hindsight_goal_filter`` that a VecEnv's envs declare, if any."""
+    if env is None:
+        return None
+    try:
+        if env.has_attr("hindsight_goal_filter"):
+            return env.get_attr("hindsight_goal_filter", indices=[0])[0]
+    except AttributeError:
+        pass
+    return None
 
 
 def stack_observations(observations: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -54,15 +136,15 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
       ``n`` steps ahead relabels both the subgoal (the achieved subgoal ``n`` steps later) and the time left
       (``n``), so the relabeled transition is terminal and rewarded exactly when ``n == 1``.
     - ``future_offset=1`` takes hindsight goals only from strictly later transitions of the episode.
-    - ``future_pairs=True`` draws the relabeled (transition, hindsight goal) pairs uniformly among all such pairs
-      of an episode, as a buffer that stores about ``2k(n - i)/n`` hindsight copies of the ``i``-th of ``n``
-      transitions does (the original HiTS lower level); SB3 draws the transition uniformly and then one of its
-      future goals, which favours goals close to the episode's end.
+    - ``hindsight_sampling="pair"`` draws the relabeled (transition, hindsight goal) pairs uniformly among all
+      such pairs of an episode, as a buffer that stores about ``2k(n - i)/n`` hindsight copies of the ``i``-th of
+      ``n`` transitions does; SB3 (``"transition"``) draws the transition uniformly and then one of its future
+      goals, which favours goals close to the episode's end.
     - ``fractional_time_left=True`` (timed goals): a goal ``n`` steps ahead gets a time left of ``n - U(0, 1)``
       instead of exactly ``n``, the values a real-valued Δt gives in the rollouts.
-    - ``stored_copies=True`` samples as a buffer that stores, beside each transition, ``min(k, m)`` hindsight
-      copies (``m``: the future transitions it may take a goal from) and samples its entries uniformly, as the
-      original HiTS and HAC higher levels did: a transition is drawn with weight ``1 + min(k, m)`` and relabeled
+    - ``hindsight_sampling="copies"`` samples as a buffer that stores, beside each transition, ``min(k, m)``
+      hindsight copies (``m``: the future transitions it may take a goal from) and samples its entries uniformly:
+      a transition is drawn with weight ``1 + min(k, m)`` and relabeled
       with probability ``min(k, m) / (1 + min(k, m))``. Transitions without hindsight (testing penalties) weigh 1,
       so they make up a smaller share of the batches than under SB3's uniform draw (for an episode of 10 timed
       subgoals with 3 penalties, ``k = 3`` and ``future_offset=1``: 3/37 instead of 3/13). A buffer whose
@@ -70,11 +152,15 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
     - Transitions added with ``hindsight=False`` (testing penalties) are only ever replayed as they are.
     - ``hindsight_goal_filter`` restricts hindsight goals to achieved goals it accepts (Tennis2D: the ball's
       second bounce).
+    - As a flat agent's buffer (SAC+HER: ``SAC(..., replay_buffer_class=HierarchicalReplayBuffer)``), without a
+      ``goal_reward_fn``, relabeled rewards come from the env's ``compute_reward`` (0 marks success, which
+      terminates) and the goal filter from the env's ``hindsight_goal_filter`` if it has one.
 
     :param buffer_size: max number of transitions
     :param observation_space: the level's Dict observation space
     :param action_space: the level's action space
-    :param env: unused (hindsight rewards never go through the env); kept for SB3's signature
+    :param env: the VecEnv of a flat agent (SB3 passes it to HER buffers): its ``compute_reward`` rewards hindsight
+        goals when no ``goal_reward_fn`` is given, and its ``hindsight_goal_filter`` (if any) is used
     :param device: PyTorch device
     :param n_envs: number of environments that call :meth:`add` (transitions are stored sequentially)
     :param optimize_memory_usage: not supported (as in SB3's HER buffer)
@@ -85,10 +171,9 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
     :param timed_goals: relabel time together with the goal (lower level of HiTS)
     :param delta_t_max: Δt_max, to normalize the relabeled time (required with ``timed_goals``)
     :param future_offset: 0 to include the transition's own next achieved goal (SB3), 1 for strictly later ones
-    :param future_pairs: draw (transition, future goal) pairs uniformly per episode (``"future"`` strategy only)
+    :param hindsight_sampling: how batches and their hindsight goals are drawn: ``"transition"`` (SB3's),
+        ``"pair"`` or ``"copies"`` (both ``"future"`` strategy only); see :class:`HindsightSampling`
     :param fractional_time_left: relabeled times left ``n - U(0, 1)`` instead of ``n`` (timed goals only)
-    :param stored_copies: draw transitions as a buffer holding ``min(k, m)`` stored hindsight copies of each
-        (``"future"`` strategy only)
     :param goal_reward_fn: ``(next_achieved_goal, desired_goal, actions, segment_steps) -> (rewards, terminals)``
         for relabeled goals (required without ``timed_goals``)
     :param subgoal_achieved_fn: ``(achieved_subgoal, subgoal) -> bool`` (required with ``timed_goals``)
@@ -112,12 +197,13 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         timed_goals: bool = False,
         delta_t_max: float | None = None,
         future_offset: int = 0,
-        future_pairs: bool = False,
+        hindsight_sampling: HindsightSampling | str = HindsightSampling.TRANSITION,
         fractional_time_left: bool = False,
-        stored_copies: bool = False,
         goal_reward_fn: GoalRewardFn | None = None,
         subgoal_achieved_fn: SubgoalAchievedFn | None = None,
         hindsight_goal_filter: GoalFilterFn | None = None,
+        future_pairs: bool | None = None,
+        stored_copies: bool | None = None,
     ) -> None:
         if optimize_memory_usage or copy_info_dict:
             raise ValueError("HierarchicalReplayBuffer supports neither optimize_memory_usage nor copy_info_dict.")
@@ -135,6 +221,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         )
         self.env = env
         self.copy_info_dict = False
+        if hindsight_goal_filter is None:
+            hindsight_goal_filter = _env_goal_filter(env)
         if isinstance(goal_selection_strategy, str):
             goal_selection_strategy = KEY_TO_GOAL_STRATEGY[goal_selection_strategy.lower()]
         self.goal_selection_strategy = goal_selection_strategy
@@ -156,9 +244,9 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self.timed_goals = timed_goals
         self.delta_t_max = delta_t_max
         self.future_offset = future_offset
-        self.future_pairs = future_pairs
+        deprecated = deprecated_sampling_flags(future_pairs, stored_copies, "HierarchicalReplayBuffer")
+        self.hindsight_sampling = deprecated or hindsight_sampling_from(hindsight_sampling)
         self.fractional_time_left = fractional_time_left
-        self.stored_copies = stored_copies
         self.goal_reward_fn = goal_reward_fn
         self.subgoal_achieved_fn = subgoal_achieved_fn
         self.hindsight_goal_filter = hindsight_goal_filter
@@ -172,7 +260,10 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self._current_ep_start = np.zeros(1, dtype=np.int64)
         # Positions right after `pos` that belong to a partly overwritten (so unsampleable) episode.
         self._n_tail = 0
-        # Bounds a transition's stored copies, for the rejection draw of `stored_copies`.
+        # Per transition, the transitions of its episode whose achieved goal it may take as a hindsight goal (later
+        # ones, itself with future_offset=0, those the goal filter accepts): bounds its copies under "copies".
+        self.goal_candidates = np.zeros((self.buffer_size, 1), dtype=np.int32)
+        # Bounds a transition's stored copies, for the rejection draw of "copies".
         self._longest_episode = 0
         self._episode_caches: list[list[tuple[Any, ...]]] = [[] for _ in range(n_envs)]
 
@@ -181,23 +272,33 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         Refuse combinations of the sampling options that define no draw; called by the constructor, and again by
         a hierarchy once it attaches the env's hindsight goal filter.
         """
-        for option in ("future_pairs", "stored_copies"):
-            if not getattr(self, option):
-                continue
+        if self.hindsight_sampling != HindsightSampling.TRANSITION:
+            option = f"hindsight_sampling={self.hindsight_sampling.value!r}"
             if self.goal_selection_strategy != GoalSelectionStrategy.FUTURE:
-                raise ValueError(f"`{option}` draws future goals: use it with the 'future' strategy.")
-            if self.hindsight_goal_filter is not None:
                 raise ValueError(
-                    f"`{option}` cannot be combined with the env's hindsight goal filter (`hindsight_goal_filter`): "
-                    f"drop `{option}` from that level's kwargs."
+                    f"{option} draws future goals: use it with the 'future' strategy (or "
+                    "hindsight_sampling='transition')."
                 )
-        if self.stored_copies and self.future_pairs:
-            raise ValueError("`stored_copies` and `future_pairs` are two ways of drawing hindsight goals; set one.")
+            if self.hindsight_goal_filter is not None and self.future_pairs:
+                raise ValueError(
+                    f"{option} cannot be combined with the env's hindsight goal filter (`hindsight_goal_filter`): "
+                    "use hindsight_sampling='transition' or 'copies' for that level."
+                )
         if self.fractional_time_left and not self.timed_goals:
             raise ValueError(
                 "`fractional_time_left` relabels the time of timed goals, which only HiTS's lower level has: set it "
                 "in `low_kwargs` (this buffer has `timed_goals=False`)."
             )
+
+    @property
+    def future_pairs(self) -> bool:
+        """Whether batches draw (transition, future goal) pairs uniformly per episode (``"pair"``)."""
+        return self.hindsight_sampling == HindsightSampling.PAIR
+
+    @property
+    def stored_copies(self) -> bool:
+        """Whether batches are drawn as from a buffer storing hindsight copies (``"copies"``)."""
+        return self.hindsight_sampling == HindsightSampling.COPIES
 
     def __getstate__(self) -> dict[str, Any]:
         state = super().__getstate__()
@@ -209,11 +310,21 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # Buffers pickled before these options existed sampled with them off: a resumed run keeps doing so.
-        state.setdefault("future_pairs", False)
+        if "hindsight_sampling" not in state:
+            pairs, copies = state.pop("future_pairs", False), state.pop("stored_copies", False)
+            state["hindsight_sampling"] = (
+                HindsightSampling.COPIES
+                if copies
+                else (HindsightSampling.PAIR if pairs else HindsightSampling.TRANSITION)
+            )
         state.setdefault("fractional_time_left", False)
-        state.setdefault("stored_copies", False)
         if "_longest_episode" not in state:
             state["_longest_episode"] = int(state["ep_length"].max(initial=0))
+        if "goal_candidates" not in state:
+            # Buffers pickled before the count never combined "copies" with a goal filter: later transitions count.
+            index = (np.arange(len(state["ep_start"]))[:, None] - state["ep_start"]) % len(state["ep_start"])
+            offset = state.get("future_offset", 0)
+            state["goal_candidates"] = np.maximum(state["ep_length"] - index - offset, 0).astype(np.int32)
         super().__setstate__(state)
 
     @property
@@ -313,6 +424,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         self.segment_steps[positions, 0] = 1.0 if segment_steps is None else segment_steps
         if self.hindsight_goal_filter is not None:
             self.goal_source[positions, 0] = self.hindsight_goal_filter(next_observations["achieved_goal"])
+        self.goal_candidates[positions, 0] = self._count_goal_candidates(self.goal_source[positions, 0])
         self.ep_start[positions, 0] = self.pos
         self.ep_length[positions, 0] = length
         self._longest_episode = max(self._longest_episode, length)
@@ -320,6 +432,19 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             self.full = True
         self.pos = (self.pos + length) % self.buffer_size
         self._current_ep_start[0] = self.pos
+
+    def _count_goal_candidates(self, goal_source: np.ndarray) -> np.ndarray:
+        """
+        Per transition of an episode, how many of its episode's achieved goals it may take as hindsight goals.
+
+        :param goal_source: per transition of the episode, whether its achieved goal passes the goal filter
+        :return: counts, shape ``(length,)``
+        """
+        # Sources at or after each index, then shifted by the offset (strictly later goals with future_offset=1).
+        at_or_after = np.cumsum(goal_source[::-1].astype(np.int64))[::-1]
+        counts = np.zeros(len(goal_source), dtype=np.int64)
+        counts[: len(goal_source) - self.future_offset] = at_or_after[self.future_offset :]
+        return counts
 
     def _invalidate_overwritten_tail(self, last_position: int, length: int) -> None:
         """Mark the rest of an old episode that the write ending at ``last_position`` cut into as unsampleable."""
@@ -440,13 +565,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         :param positions: buffer positions of stored transitions
         :return: copies per position
         """
-        index_in_episode = (positions - self.ep_start[positions, 0]) % self.buffer_size
-        return self._copies(index_in_episode, self.ep_length[positions, 0], self.hindsight[positions, 0])
-
-    def _copies(self, index_in_episode: np.ndarray, episode_length: np.ndarray, hindsight: np.ndarray) -> np.ndarray:
-        """:meth:`hindsight_copies` from the transitions' indices, episode lengths and hindsight flags."""
-        candidates = np.maximum(episode_length - index_in_episode - self.future_offset, 0)
-        return np.where(hindsight, np.minimum(self._copies_per_transition(), candidates), 0)
+        candidates = self.goal_candidates[positions, 0]
+        return np.where(self.hindsight[positions, 0], np.minimum(self._copies_per_transition(), candidates), 0)
 
     def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
@@ -461,7 +581,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         index_in_episode = (batch_indices - episode_start) % self.buffer_size
         if self.stored_copies:
             # Of a transition's 1 + c stored entries, c are hindsight copies.
-            copies = self._copies(index_in_episode, episode_length, self.hindsight[batch_indices, 0])
+            copies = self.hindsight_copies(batch_indices)
             her_share = np.random.uniform(size=len(batch_indices)) * (1 + copies) >= 1
         else:
             her_share = np.random.uniform(size=len(batch_indices)) < self.her_ratio
@@ -480,7 +600,13 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             # Uniform integer in [first_candidate, episode_length) where that range is not empty.
             span = np.maximum(episode_length - first_candidate, 1)
             chosen = first_candidate + np.floor(np.random.uniform(size=len(batch_indices)) * span).astype(np.int64)
-            if self.hindsight_goal_filter is not None:
+            if self.hindsight_goal_filter is not None and self.stored_copies:
+                # A stored copy always holds an accepted goal: draw one of them exactly.
+                rows = np.flatnonzero(wants_hindsight & has_candidate)
+                chosen[rows], has_candidate[rows] = self._draw_accepted_goal(
+                    first_candidate[rows], episode_length[rows], episode_start[rows]
+                )
+            elif self.hindsight_goal_filter is not None:
                 chosen, has_candidate = self._redraw_filtered(
                     chosen, has_candidate, first_candidate, span, episode_start
                 )
@@ -519,6 +645,37 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         goal = np.maximum(index_in_episode, other)
         has_candidate = (goal < episode_length) & (goal >= transition + self.future_offset)
         return transition, goal, has_candidate
+
+    def _draw_accepted_goal(
+        self, first_candidate: np.ndarray, episode_length: np.ndarray, episode_start: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Per entry, an index uniform among the transitions in ``[first_candidate, episode_length)`` whose achieved
+        goal the filter accepts.
+
+        :param first_candidate: per entry, the first index in its episode that may serve
+        :param episode_length: per entry, its episode's length
+        :param episode_start: per entry, its episode's first buffer position
+        :return: the chosen indices within the episodes, and which entries have an accepted goal at all
+        """
+        window = max(self._longest_episode, 1)
+        chosen = first_candidate.copy()
+        found = np.zeros(len(first_candidate), dtype=bool)
+        draws = np.random.uniform(size=len(first_candidate))
+        # Rows in chunks, so that the (rows × window) masks stay small for long episodes.
+        chunk = max(1, _ACCEPTED_GOAL_CELLS // window)
+        for start in range(0, len(first_candidate), chunk):
+            rows = slice(start, start + chunk)
+            offsets = first_candidate[rows, None] + np.arange(window)[None, :]
+            inside = offsets < episode_length[rows, None]
+            accepted = self.goal_source[(episode_start[rows, None] + offsets) % self.buffer_size, 0] & inside
+            n_accepted = accepted.sum(axis=1)
+            rank = np.floor(draws[rows] * np.maximum(n_accepted, 1)).astype(np.int64)
+            # The (rank + 1)-th accepted index of each row.
+            column = np.argmax(np.cumsum(accepted, axis=1, dtype=np.int32) > rank[:, None], axis=1)
+            chosen[rows] = first_candidate[rows] + column
+            found[rows] = n_accepted > 0
+        return chosen, found
 
     def _redraw_filtered(
         self,
@@ -571,9 +728,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             rewards[batch_positions] = achieved.astype(np.float32)
             dones[batch_positions] = due_now.astype(np.float32)
         else:
-            if self.goal_reward_fn is None:
-                raise RuntimeError("HierarchicalReplayBuffer needs `goal_reward_fn` to relabel goals.")
-            new_rewards, terminals = self.goal_reward_fn(
+            goal_reward_fn = self.goal_reward_fn or self._env_goal_reward
+            new_rewards, terminals = goal_reward_fn(
                 next_achieved,
                 new_goals,
                 self.actions[buffer_indices, 0],
@@ -581,6 +737,30 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             )
             rewards[batch_positions] = new_rewards
             dones[batch_positions] = np.asarray(terminals, dtype=np.float32)
+
+    def _env_goal_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, actions: np.ndarray, segment_steps: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A flat agent's hindsight rewards: the env's ``compute_reward``, terminal where it gives 0 (success)."""
+        if self.env is None:
+            raise RuntimeError(
+                "HierarchicalReplayBuffer needs `goal_reward_fn` or the env (a flat agent's buffer gets it from SB3) "
+                "to reward hindsight goals."
+            )
+        rewards = np.asarray(
+            self.env.env_method("compute_reward", achieved_goal, desired_goal, None, indices=[0])[0], dtype=np.float32
+        ).reshape(-1)
+        return rewards, np.isclose(rewards, 0.0)
+
+    def set_env(self, env: VecEnv) -> None:
+        """
+        Give a loaded flat agent's buffer its env again (SB3 calls this in ``load_replay_buffer``).
+
+        :param env: the VecEnv
+        """
+        self.env = env
+        if self.hindsight_goal_filter is None:
+            self.hindsight_goal_filter = _env_goal_filter(env)
 
     def truncate_last_trajectory(self) -> None:
         """Store the transitions cached for unfinished episodes as truncated episodes (bootstrapped)."""

@@ -30,7 +30,7 @@ class CliError(Exception):
 def parse_key_values(items: Sequence[str] | None) -> dict[str, Any] | None:
     """
     ``key:value`` pairs as rl-zoo's ``-params`` reads them (the value is Python, e.g. ``dict(net_arch=[64])``);
-    a value that is not Python (``high_reward:summed``) stays a string.
+    a value that is not Python (``high_reward:return``) stays a string.
 
     :param items: the pairs
     :return: the dict, or ``None`` without pairs

@@ -11,7 +11,7 @@ import time
 import warnings
 from collections import deque
 from collections.abc import Iterable
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -28,13 +28,46 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_hits.buffers import SAMPLING_OPTIONS, GoalFilterFn, HierarchicalReplayBuffer
+from sb3_hits.buffers import (
+    DEPRECATED_SAMPLING_OPTIONS,
+    SAMPLING_OPTIONS,
+    GoalFilterFn,
+    HierarchicalReplayBuffer,
+    deprecated_sampling_flags,
+    hindsight_sampling_from,
+)
 from sb3_hits.fast_sac import FastSAC
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
 from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd
 
 SelfHierarchical = TypeVar("SelfHierarchical", bound="HierarchicalAlgorithm")
+
+RewardForm = Literal["goal", "return"]
+# Names of the reward forms in earlier versions, still accepted with a deprecation warning.
+DEPRECATED_REWARD_FORMS = {"released": "goal", "summed": "return"}
+
+
+def reward_form_from(value: str, parameter: str, warn: bool = True) -> str:
+    """
+    A higher level's reward form, ``"goal"`` or ``"return"``, from its current or earlier name.
+
+    :param value: the given form
+    :param parameter: the parameter's name, for the messages
+    :param warn: warn about an earlier name (models loaded from earlier versions do not)
+    """
+    if value in DEPRECATED_REWARD_FORMS:
+        new = DEPRECATED_REWARD_FORMS[value]
+        if warn:
+            warnings.warn(f"{parameter}={value!r} is deprecated: use {parameter}={new!r}.", DeprecationWarning, 3)
+        return new
+    if value not in ("goal", "return"):
+        raise ValueError(
+            f"{parameter} must be 'goal' ((0 if the env goal is reached else -1), minus a cost per subgoal) or "
+            f"'return' (the env rewards summed over the subgoal, minus a cost), got {value!r}."
+        )
+    return value
+
 
 # Keys of a level's kwargs that the hierarchy consumes instead of passing them to the learner.
 HIERARCHY_LEVEL_KEYS = (
@@ -43,6 +76,7 @@ HIERARCHY_LEVEL_KEYS = (
     "n_sampled_goal",
     "goal_selection_strategy",
     *SAMPLING_OPTIONS,
+    *DEPRECATED_SAMPLING_OPTIONS,
     "uniform_warmup",
 )
 
@@ -52,6 +86,11 @@ ROLLOUT_LOOP_KEYS = {
     "sde_sample_freq": "gSDE noise is resampled in SB3's rollout loop, which a hierarchy does not run",
     "use_sde_at_warmup": "before `learning_starts` a level acts as its `uniform_warmup` says",
 }
+
+# Version of the algorithms' defaults. Models saved by earlier versions carry no version and are rebuilt with the
+# defaults they were trained with (version 1: HAC's γ 0.98 and penalty −H of the child, HER goals including a
+# transition's own at HAC's levels, SB3's hindsight draw everywhere).
+DEFAULTS_VERSION = 2
 
 DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
     "learning_rate": 3e-4,
@@ -131,11 +170,12 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
         (env steps without training), ``uniform_warmup`` (before ``learning_starts``, act uniformly at random as
         SB3 does (default True) or with the untrained policy, as the original HiTS code), ``n_sampled_goal`` (HER's k),
-        ``goal_selection_strategy``, ``future_pairs`` (draw HER's (transition, future goal) pairs uniformly per
-        episode rather than a transition and then one of its goals; default False), ``stored_copies`` (draw
-        transitions as a buffer that stores ``min(k, m)`` hindsight copies of each, ``m`` its future transitions,
-        as the original's higher levels; testing penalties then weigh less; default False) and, for timed goals,
-        ``fractional_time_left`` (relabeled times left ``n - U(0, 1)``; default False)
+        ``goal_selection_strategy``, ``hindsight_sampling`` (how batches and their hindsight goals are drawn:
+        ``"transition"``, SB3's; ``"pair"``, (transition, future goal) pairs uniform per episode; ``"copies"``, as
+        a buffer storing ``min(k, m)`` hindsight copies of each transition, ``m`` its future transitions, so that
+        testing penalties weigh less; see :class:`~sb3_hits.buffers.HindsightSampling`; the default is the
+        algorithm's per level) and, for timed goals, ``fractional_time_left`` (relabeled times left
+        ``n - U(0, 1)``; default False)
     :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
     :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
         trains after every finished episode
@@ -212,10 +252,13 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self.subgoal_spec = subgoal_spec
         self.hindsight_goal_filter = hindsight_goal_filter
         self.return_objective = False  # the env maximises a return instead of reaching a goal (Ball in cup)
+        # `load` constructs without setting up the model, then restores the saved version (if the model has one).
+        self.defaults_version = DEFAULTS_VERSION if _init_setup_model else 1
         self._level_states: list[dict[str, Any]] | None = None
         self._rollout: Any = None
         self._step_locals: dict[str, Any] = {}
         self._episode_end_wrapped = np.zeros(0, dtype=bool)
+        self._interrupting_envs = False
         self._warned_direct_reset = False
         if self.env is not None:
             check_goal_observation_space(self.observation_space)
@@ -255,8 +298,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """Merge defaults, shared and per-level kwargs; split off what the hierarchy consumes."""
         accepted = inspect.signature(self.level_classes[level].__init__).parameters
         defaults = {**DEFAULT_LEVEL_KWARGS, **self._default_level_kwargs(level)}
-        # Defaults only where the level's class takes them (TD3 has no entropy coefficient).
-        merged = {key: value for key, value in defaults.items() if key in accepted}
+        # Defaults only where the level's class (TD3 has no entropy coefficient) or the hierarchy takes them.
+        merged = {key: value for key, value in defaults.items() if key in accepted or key in HIERARCHY_LEVEL_KEYS}
         merged.update(self.learner_kwargs)
         merged.update(self.level_kwargs[level])
         # SB3 writes into policy_kwargs: never hand it a dict shared with other levels or the defaults.
@@ -329,9 +372,15 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             "goal_selection_strategy": hierarchy.get("goal_selection_strategy", "future"),
             **buffer_kwargs,
         }
-        for option in SAMPLING_OPTIONS:
-            if option in hierarchy:
-                buffer_kwargs[option] = bool(hierarchy[option])
+        deprecated = deprecated_sampling_flags(
+            hierarchy.get("future_pairs"), hierarchy.get("stored_copies"), f"level {level}'s kwargs"
+        )
+        if deprecated is not None:
+            hierarchy["hindsight_sampling"] = deprecated
+        if "hindsight_sampling" in hierarchy:
+            buffer_kwargs["hindsight_sampling"] = hindsight_sampling_from(hierarchy["hindsight_sampling"])
+        if "fractional_time_left" in hierarchy:
+            buffer_kwargs["fractional_time_left"] = bool(hierarchy["fractional_time_left"])
         policy_class = resolve_level_policy(learner_class, self.policy_class, negative_critic)
         spaces_env = DummyVecEnv([lambda: SpacesEnv(observation_space, action_space)])
         try:
@@ -399,6 +448,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             "_rollout",
             "_step_locals",
             "_episode_end_wrapped",
+            "_interrupting_envs",
             "_warned_direct_reset",
             "_env_compute_reward",
         ]
@@ -623,9 +673,6 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         if reset_num_timesteps or self._rollout is None:
             self._rollout = self._new_rollout()
         self._set_level_loggers()
-        assert self.env is not None
-        self._episode_end_wrapped = np.asarray(self.env.env_is_wrapped(HierarchyEpisodeEnd), dtype=bool)
-        self._check_episode_end_requests()
         callback.on_training_start(locals(), globals())
         assert self.env is not None
         steps_since_training = 0
@@ -651,6 +698,15 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         callback.on_rollout_end()
         callback.on_training_end()
         return self
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        result = super()._setup_learn(*args, **kwargs)
+        assert self.env is not None
+        # Which envs can be told to end episodes, and whether they interrupt subgoals at events.
+        self._episode_end_wrapped = np.asarray(self.env.env_is_wrapped(HierarchyEpisodeEnd), dtype=bool)
+        self._interrupting_envs = self._envs_interrupt_subgoals()
+        self._check_episode_end_requests()
+        return result
 
     def _new_rollout(self) -> Any:
         raise NotImplementedError
@@ -738,6 +794,24 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     def _ends_episodes_at_env_goal(self) -> bool:
         """Whether the hierarchy ends an episode when the env goal is reached, even if the env does not."""
         return False
+
+    def _envs_interrupt_subgoals(self) -> bool:
+        """Whether the envs may end subgoals at events (they declare ``interrupts_subgoals``, e.g. Tennis2D)."""
+        assert self.env is not None
+        try:
+            return bool(self.env.has_attr("interrupts_subgoals") and self.env.get_attr("interrupts_subgoals")[0])
+        except AttributeError:
+            return False
+
+    def _end_episode_at_interrupt(self, env_index: int) -> None:
+        """
+        The last budgeted top-level action of env ``env_index`` started: if the env interrupts it, that step ends
+        the episode (through :class:`HierarchyEpisodeEnd`, so that the wrappers around the env see it).
+        """
+        assert self.env is not None
+        wrapped = env_index < len(self._episode_end_wrapped) and self._episode_end_wrapped[env_index]
+        if wrapped and self._interrupting_envs:
+            self.env.env_method("end_episode_at_interrupt", indices=[env_index])
 
     def _request_episode_end(self, env_index: int, rule: EpisodeEndRule | None = None) -> None:
         """

@@ -7,7 +7,7 @@ import pickle
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -17,9 +17,9 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hits.buffers import HierarchicalReplayBuffer, stack_observations
-from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
+from sb3_hits.common import HierarchicalAlgorithm, RewardForm, RolloutStats, reward_form_from
 from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits.wrappers import EpisodeEndRule
+from sb3_hits.wrappers import EpisodeEndRule, subgoals_interrupted
 
 
 @dataclass
@@ -46,7 +46,7 @@ class _HACRollout:
         self.episode_return = np.zeros(n_envs)
         self.episode_length = np.zeros(n_envs, dtype=np.int64)
         self.episode_success = np.zeros(n_envs, dtype=bool)
-        # Env reward summed since the top level's current action began (the "summed" top-level reward).
+        # Env reward summed since the top level's current action began (the "return" top-level reward).
         self.top_env_reward = np.zeros(n_envs)
         self.stats = RolloutStats(window)
 
@@ -58,8 +58,9 @@ class HAC(HierarchicalAlgorithm):
     Level 0 acts in the env; level ``i > 0`` emits subgoals (no time) for level ``i - 1``, which gets at most
     ``max_actions`` actions to reach each and returns early when it does (or when a higher level's goal is
     reached). Rewards are 0 on achievement and −1 otherwise at every level, with hindsight action relabeling,
-    subgoal testing (penalty ``-max_actions``, bootstrapped), HER, log-sigmoid critics and SAC by default
-    (Gürtler et al.'s changes to Levy et al.'s HAC). ``time_in_subgoal=True`` gives HAC+time.
+    subgoal testing (penalty: minus the tested level's own number of actions per goal, bootstrapped), HER from
+    strictly later transitions, log-sigmoid critics and SAC by default (Gürtler et al.'s changes to Levy et al.'s
+    HAC). The discount is 0.99 below the top and 0.97 at the top. ``time_in_subgoal=True`` gives HAC+time.
 
     :param policy: ``"MultiInputPolicy"`` or a policy class used at every level
     :param env: a goal-based env declaring ``subgoal_spec`` (or pass ``subgoal_spec``), an env id or a VecEnv
@@ -73,11 +74,15 @@ class HAC(HierarchicalAlgorithm):
     :param level_classes: SB3 off-policy class per level (lowest first); default ``FastSAC``
     :param level_kwargs: learner keyword arguments per level (lowest first); see :class:`HierarchicalAlgorithm`
     :param learner_kwargs: keyword arguments shared by every level
-    :param testing_penalty: reward of a missed tested subgoal (default: ``-max_actions`` of the level below)
-    :param top_reward: ``"goal"``: 0 when the env goal is reached, else −1 (Levy's HAC); ``"summed"``: the env
+    :param testing_penalty: reward of a missed tested subgoal (default: minus the actions the tested level may
+        take under its own goal: the subgoal budget at the top, ``max_actions`` below it; −10 without a budget)
+    :param deterministic_testing: the levels below a tested subgoal act deterministically (as the paper
+        describes); ``False`` (default) keeps them stochastic
+    :param top_reward: ``"goal"``: 0 when the env goal is reached, else −1 (Levy's HAC); ``"return"``: the env
         rewards summed over the top level's action minus ``subgoal_cost`` (paper Eq. 4, for envs that maximise a
-        return such as Ball in cup; the top level then never reaches a goal and gets no hindsight goals)
-    :param subgoal_cost: c of the ``"summed"`` top-level reward
+        return such as Ball in cup; the top level then never reaches a goal, gets no hindsight goals and an
+        unsquashed critic)
+    :param subgoal_cost: c of the ``"return"`` top-level reward
     :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
         after every finished episode
     :param max_episode_steps: T (default: from the env's registration)
@@ -106,7 +111,8 @@ class HAC(HierarchicalAlgorithm):
         level_kwargs: list[dict[str, Any] | None] | None = None,
         learner_kwargs: dict[str, Any] | None = None,
         testing_penalty: float | None = None,
-        top_reward: Literal["goal", "summed"] = "goal",
+        deterministic_testing: bool = False,
+        top_reward: RewardForm = "goal",
         subgoal_cost: float = 1.0,
         train_freq: int | tuple[int, str] | None = None,
         max_episode_steps: int | None = None,
@@ -138,6 +144,7 @@ class HAC(HierarchicalAlgorithm):
             verbose=verbose,
             seed=seed,
             device=device,
+            _init_setup_model=_init_setup_model,
         )
         if subgoal_budget is not None and subgoal_budget < 1:
             raise ValueError(f"subgoal_budget must be at least 1 (or None for no budget), got {subgoal_budget}.")
@@ -145,15 +152,14 @@ class HAC(HierarchicalAlgorithm):
         self.max_actions = max_actions
         self.time_in_subgoal = time_in_subgoal
         self.testing_penalty = testing_penalty
-        if top_reward not in ("goal", "summed"):
-            raise ValueError(f"top_reward must be 'goal' or 'summed', got {top_reward!r}.")
-        self.top_reward = top_reward
+        self.deterministic_testing = deterministic_testing
+        self.top_reward = reward_form_from(top_reward, "top_reward", warn=_init_setup_model)
         self.subgoal_cost = float(subgoal_cost)
         # Checked only for new models: `load` constructs with defaults, then restores the saved settings.
         if _init_setup_model and self.return_objective and top_reward == "goal":
             raise ValueError(
                 "HAC's top level is rewarded for reaching the env goal, but this env maximises a return (it declares "
-                "`return_objective`): pass top_reward='summed' (the paper's Eq. 4 variant of HAC)."
+                "`return_objective`): pass top_reward='return' (the paper's Eq. 4 variant of HAC)."
             )
         if _init_setup_model:
             self._resolve_horizons()
@@ -194,7 +200,18 @@ class HAC(HierarchicalAlgorithm):
         return self.subgoal_spec
 
     def _default_level_kwargs(self, level: int) -> dict[str, Any]:
-        return {"gamma": 0.98}
+        if self.defaults_version < 2:
+            return {"gamma": 0.98}
+        return {"gamma": 0.97 if level == self.n_levels - 1 else 0.99, "hindsight_sampling": "copies"}
+
+    def _setup_model(self) -> None:
+        # Models saved by earlier versions hold the reward forms' earlier names.
+        self.top_reward = reward_form_from(self.top_reward, "top_reward", warn=False)
+        super()._setup_model()
+
+    def _squashes_critic(self, level: int) -> bool:
+        """Log-sigmoid critics where rewards are ≤ 0: every level, but a top level rewarded with the env return."""
+        return not (level == self.n_levels - 1 and self.top_reward == "return")
 
     def _build_levels(self) -> None:
         assert self.subgoal_spec is not None
@@ -205,7 +222,11 @@ class HAC(HierarchicalAlgorithm):
                 action_space = self.action_space
             else:
                 action_space = spaces.Box(-1.0, 1.0, shape=(self.subgoal_spec.subgoal_dim,), dtype=np.float32)
-            learner = self._make_learner(level, observation_space, action_space, negative_critic=True, buffer_kwargs={})
+            # Hindsight goals from strictly later transitions (the transition's own next state is its achieved goal).
+            buffer_kwargs = {"future_offset": 1 if self.defaults_version >= 2 else 0}
+            learner = self._make_learner(
+                level, observation_space, action_space, self._squashes_critic(level), buffer_kwargs
+            )
             setattr(self, f"level_{level}", learner)
 
     def _level_observation_space(self, level: int) -> spaces.Dict:
@@ -230,7 +251,7 @@ class HAC(HierarchicalAlgorithm):
             buffer = learner.replay_buffer
             assert isinstance(buffer, HierarchicalReplayBuffer)
             buffer.goal_reward_fn = self._top_reward if level == self.n_levels - 1 else self._subgoal_reward
-        if self.top_reward == "summed":
+        if self.top_reward == "return":
             top_buffer = self.levels[-1].replay_buffer
             assert isinstance(top_buffer, HierarchicalReplayBuffer)
             top_buffer.her_ratio = 0.0  # no env goal to relabel
@@ -318,26 +339,37 @@ class HAC(HierarchicalAlgorithm):
                 continue
             level_goals = None if level == self.n_levels - 1 else rollout.goals[env_indices, level]
             level_obs = self.level_observation(level, self._select(observation, env_indices), level_goals)
-            greedy = self._deterministic_mask(rollout, env_indices, level) if explore else deterministic
+            under_test = self._testing_mask(rollout, env_indices, level)
+            greedy = under_test & self.deterministic_testing if explore else deterministic
             scaled = self._level_actions(level, level_obs, deterministic=greedy, explore=explore)
             rollout.goals[env_indices, level - 1] = self.subgoal_spec.unscale(scaled)
             rollout.needs_goal[env_indices, level - 1] = False
             rollout.counts[env_indices, level - 1] = 0
             if isinstance(rollout, _HACRollout):
                 tested = self._rng.uniform(size=len(env_indices)) < self.testing_fraction
-                rollout.testing[env_indices, level - 1] = tested | greedy
+                # A subgoal emitted while a subgoal above it is tested is tested too (nested testing).
+                rollout.testing[env_indices, level - 1] = tested | under_test
                 rollout.actions[env_indices, level] = scaled
                 if level == self.n_levels - 1:
                     rollout.top_env_reward[env_indices] = 0.0
+                    self._end_last_top_actions_at_interrupt(rollout, env_indices)
                 for row, env_index in enumerate(env_indices):
                     rollout.start_obs[env_index][level] = {key: value[row].copy() for key, value in level_obs.items()}
 
     @staticmethod
-    def _deterministic_mask(rollout: Any, env_indices: np.ndarray, level: int) -> np.ndarray:
-        """A level acts greedily while any subgoal above it (including its own goal) is being tested."""
+    def _testing_mask(rollout: Any, env_indices: np.ndarray, level: int) -> np.ndarray:
+        """Per env, whether any subgoal above ``level`` (including its own goal) is being tested."""
         if not isinstance(rollout, _HACRollout) or level >= rollout.testing.shape[1]:
             return np.zeros(len(env_indices), dtype=bool)
         return np.asarray(rollout.testing[env_indices, level:].any(axis=1))
+
+    def _end_last_top_actions_at_interrupt(self, rollout: _HACRollout, env_indices: np.ndarray) -> None:
+        """Where the top level's last budgeted action starts, an interruption by the env ends the episode."""
+        if self.subgoal_budget is None:
+            return
+        top = self.n_levels - 1
+        for env_index in env_indices[rollout.counts[env_indices, top] + 1 >= self.subgoal_budget]:
+            self._end_episode_at_interrupt(int(env_index))
 
     def _rollout_step(self) -> int:
         assert self.env is not None and self.subgoal_spec is not None
@@ -347,7 +379,7 @@ class HAC(HierarchicalAlgorithm):
         self._emit_subgoals(observation, explore=True, rollout=rollout)
         all_envs = np.arange(self.env.num_envs)
         low_obs = self.level_observation(0, observation, rollout.goals[:, 0])
-        deterministic = self._deterministic_mask(rollout, all_envs, 0)
+        deterministic = self._testing_mask(rollout, all_envs, 0) & self.deterministic_testing
         scaled = self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
         actions = self._env_actions(scaled)
         self._request_budget_episode_ends(rollout)
@@ -357,6 +389,8 @@ class HAC(HierarchicalAlgorithm):
         next_obs = self._terminal_observations(new_obs, dones, infos)
         next_low_obs = self.level_observation(0, next_obs, rollout.goals[:, 0])
         achieved = self._goals_achieved(next_obs, rollout.goals)
+        # The env may end the top level's current action at an event (Tennis2D: the ball's second bounce).
+        interrupted = subgoals_interrupted(infos)
         rollout.episode_return += rewards
         rollout.top_env_reward += rewards
         rollout.episode_length += 1
@@ -373,7 +407,7 @@ class HAC(HierarchicalAlgorithm):
                 bool(achieved[env_index, 0]),
             )
             episode_over = self._complete_actions(
-                env_index, transition, single_next, achieved[env_index], bool(dones[env_index])
+                env_index, transition, single_next, achieved[env_index], bool(dones[env_index]), interrupted[env_index]
             )
             if episode_over:
                 if not dones[env_index]:
@@ -439,10 +473,17 @@ class HAC(HierarchicalAlgorithm):
         next_obs: dict[str, np.ndarray],
         achieved: np.ndarray,
         env_done: bool,
+        interrupted: bool = False,
     ) -> bool:
         """
         Record level 0's transition and, bottom-up, every higher-level action that the step completed.
 
+        :param env_index: the env
+        :param low_transition: level 0's transition of this step
+        :param next_obs: the env's observation after the step
+        :param achieved: per level, whether its goal holds after the step
+        :param env_done: the env ended its episode
+        :param interrupted: the env ended the top level's current action (every level below it finishes)
         :return: whether the episode is over (env done, top-level goal reached or budget used up)
         """
         assert self.subgoal_spec is not None
@@ -451,7 +492,7 @@ class HAC(HierarchicalAlgorithm):
         episodes[0].transitions.append(low_transition)
         rollout.counts[env_index, 0] += 1
         level = 0
-        finished = self._level_finished(env_index, 0, achieved, env_done)
+        finished = self._level_finished(env_index, 0, achieved, env_done, interrupted)
         while finished:
             # Level `level` is done with its goal: store its HER episode.
             self._store_level_episode(level, episodes[level], terminal=bool(achieved[level]))
@@ -463,12 +504,16 @@ class HAC(HierarchicalAlgorithm):
             self._record_parent_transition(env_index, parent, next_obs, achieved)
             rollout.counts[env_index, parent] += 1
             level = parent
-            finished = self._level_finished(env_index, level, achieved, env_done)
+            finished = self._level_finished(env_index, level, achieved, env_done, interrupted)
         return False
 
-    def _level_finished(self, env_index: int, level: int, achieved: np.ndarray, env_done: bool) -> bool:
+    def _level_finished(
+        self, env_index: int, level: int, achieved: np.ndarray, env_done: bool, interrupted: bool = False
+    ) -> bool:
+        """Whether level ``level`` is done with its current goal after this step."""
         rollout: _HACRollout = self._rollout
-        return bool(env_done or achieved[level:].any() or rollout.counts[env_index, level] >= self._horizon(level))
+        cut = env_done or (interrupted and level < self.n_levels - 1)
+        return bool(cut or achieved[level:].any() or rollout.counts[env_index, level] >= self._horizon(level))
 
     def _record_parent_transition(
         self, env_index: int, parent: int, next_obs: dict[str, np.ndarray], achieved: np.ndarray
@@ -488,18 +533,31 @@ class HAC(HierarchicalAlgorithm):
         if not subgoal_reached:
             action = self.subgoal_spec.scale(self.subgoal_spec.achieved_subgoal(next_obs["observation"]))
         reward = 0.0 if achieved[parent] else -1.0
-        if parent == self.n_levels - 1 and self.top_reward == "summed":
+        if parent == self.n_levels - 1 and self.top_reward == "return":
             reward = float(rollout.top_env_reward[env_index]) - self.subgoal_cost
         episode = rollout.episodes[env_index][parent]
         episode.transitions.append((start_obs, next_parent_obs, action, reward, bool(achieved[parent])))
         stats = rollout.stats
         stats.subgoal_achieved.append(float(subgoal_reached))
-        if rollout.testing[env_index, child]:
-            stats.testing_missed.append(float(not subgoal_reached))
-            if not subgoal_reached:
-                penalty = self.testing_penalty if self.testing_penalty is not None else -float(self._horizon(child))
-                episode.penalties.append((start_obs, next_parent_obs, original_action, penalty, bool(achieved[parent])))
+        # Only a tested subgoal whose level used all its actions without reaching it is penalized: a child cut
+        # short (a goal above reached, the env's episode over, an interruption) says nothing about the child.
+        missed = not achieved[child:].any() and rollout.counts[env_index, child] >= self._horizon(child)
+        if rollout.testing[env_index, child] and (missed or subgoal_reached):
+            stats.testing_missed.append(float(missed))
+            if missed:
+                episode.penalties.append(
+                    (start_obs, next_parent_obs, original_action, self._testing_penalty(parent), bool(achieved[parent]))
+                )
         rollout.testing[env_index, child] = False
+
+    def _testing_penalty(self, level: int) -> float:
+        """Reward of a missed tested subgoal of ``level``: as given, else minus its own actions per goal."""
+        if self.testing_penalty is not None:
+            return float(self.testing_penalty)
+        if self.defaults_version < 2:
+            return -float(self._horizon(level - 1))  # earlier versions: the child's horizon
+        horizon = self._horizon(level)
+        return -float(horizon) if math.isfinite(horizon) else -10.0
 
     def _store_level_episode(self, level: int, episode: _LevelEpisode, terminal: bool) -> None:
         buffer = self.levels[level].replay_buffer

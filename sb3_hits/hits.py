@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -13,12 +13,10 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, stack_observations
-from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
+from sb3_hits.common import HierarchicalAlgorithm, RewardForm, RolloutStats, reward_form_from
 from sb3_hits.fast_sac import FastSAC
 from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits.wrappers import timed_goal_observation, timed_goal_observation_space
-
-RewardForm = Literal["released", "summed"]
+from sb3_hits.wrappers import subgoals_interrupted, timed_goal_observation, timed_goal_observation_space
 
 
 @dataclass
@@ -78,23 +76,25 @@ class HiTS(HierarchicalAlgorithm):
     :param high_class: SB3 off-policy class of the higher level (default ``FastSAC``; SAC, TD3, TQC, ...)
     :param low_class: SB3 off-policy class of the lower level (default ``FastSAC``)
     :param high_kwargs: keyword arguments of the higher level's learner, plus ``gradient_steps``,
-        ``learning_starts``, ``uniform_warmup``, ``n_sampled_goal``, ``goal_selection_strategy``, ``future_pairs``,
-        ``stored_copies`` (``True``: replay batches drawn as the original's buffer held them, with ``min(k, m)``
-        stored hindsight copies per transition; see :class:`HierarchicalAlgorithm`)
-    :param low_kwargs: the same for the lower level, plus ``fractional_time_left`` (relabeled times left
-        ``n - U(0, 1)``, as in the original; ``future_pairs=True`` and this together give the original's hindsight
-        distribution at this level, both off by default: see the README)
+        ``learning_starts``, ``uniform_warmup``, ``n_sampled_goal``, ``goal_selection_strategy`` and
+        ``hindsight_sampling`` (default ``"copies"`` at this level: batches drawn as from a buffer holding
+        ``min(k, m)`` hindsight copies per transition, so that testing penalties weigh less; see
+        :class:`~sb3_hits.buffers.HindsightSampling`)
+    :param low_kwargs: the same for the lower level (``hindsight_sampling`` default ``"transition"``), plus
+        ``fractional_time_left`` (relabeled times left ``n - U(0, 1)``; default off)
     :param learner_kwargs: keyword arguments shared by both levels
-    :param high_reward: ``"released"``: ``(0 if the env goal is achieved at the segment's end else -1) − w·Δt/Δt_max``
-        (the form the paper's numbers were produced with); ``"summed"``: the env rewards summed over the segment
-        minus ``subgoal_cost`` (paper Eq. 4)
-    :param delta_t_cost: w of the released form
+    :param high_reward: ``"goal"``: ``(0 if the env goal is achieved at the segment's end else -1) − w·Δt/Δt_max``
+        (the rescaled form the paper's tuned configurations use); ``"return"``: the env rewards summed over the
+        segment minus ``subgoal_cost`` (paper Eq. 4, for envs that maximise a return)
+    :param delta_t_cost: w of the ``"goal"`` form
     :param subgoal_cost: c of Eq. 4
     :param testing_penalty: reward of the extra transition stored when a tested subgoal is missed
         (default: −subgoal_budget)
-    :param deterministic_testing: the lower level acts deterministically while a subgoal is tested (the paper);
-        ``False`` reproduces the released code, where it stayed stochastic
-    :param squash_high_critic: squash the higher level's critic to (-∞, 0) (rewards are ≤ 0)
+    :param deterministic_testing: the lower level acts deterministically while a subgoal is tested (as the paper
+        describes); ``False`` (default, the best-measured setting) keeps it stochastic, so that a tested subgoal is
+        penalized when the exploring lower level misses it
+    :param squash_high_critic: squash the higher level's critic to (-∞, 0); ``None`` (default): whenever its
+        rewards cannot be positive, i.e. unless the env maximises a return
     :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
         after every finished episode
     :param max_episode_steps: T (default: from the env's registration)
@@ -125,12 +125,12 @@ class HiTS(HierarchicalAlgorithm):
         high_kwargs: dict[str, Any] | None = None,
         low_kwargs: dict[str, Any] | None = None,
         learner_kwargs: dict[str, Any] | None = None,
-        high_reward: RewardForm = "released",
+        high_reward: RewardForm = "goal",
         delta_t_cost: float = 0.0,
         subgoal_cost: float = 1.0,
         testing_penalty: float | None = None,
-        deterministic_testing: bool = True,
-        squash_high_critic: bool = True,
+        deterministic_testing: bool = False,
+        squash_high_critic: bool | None = None,
         train_freq: int | tuple[int, str] | None = None,
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
@@ -162,11 +162,11 @@ class HiTS(HierarchicalAlgorithm):
             verbose=verbose,
             seed=seed,
             device=device,
+            _init_setup_model=_init_setup_model,
         )
         if subgoal_budget is not None and subgoal_budget < 1:
             raise ValueError(f"subgoal_budget must be at least 1 (or None for no budget), got {subgoal_budget}.")
-        if high_reward not in ("released", "summed"):
-            raise ValueError(f"high_reward must be 'released' or 'summed', got {high_reward!r}.")
+        high_reward = reward_form_from(high_reward, "high_reward", warn=_init_setup_model)  # type: ignore[assignment]
         self.subgoal_budget = subgoal_budget
         self.delta_t_min = float(delta_t_min)
         self.delta_t_max = delta_t_max
@@ -177,11 +177,17 @@ class HiTS(HierarchicalAlgorithm):
         self.deterministic_testing = deterministic_testing
         self.squash_high_critic = squash_high_critic
         # Checked only for new models: `load` constructs with defaults, then restores the saved settings.
-        if _init_setup_model and self.return_objective and high_reward == "released":
+        if _init_setup_model and self.return_objective and high_reward == "goal":
             raise ValueError(
-                "The env maximises a return (it declares `return_objective`), so the released reward form, which "
-                "rewards reaching the env goal, does not apply: pass high_reward='summed' (paper Eq. 4) and "
+                "The env maximises a return (it declares `return_objective`), so the 'goal' reward form, which "
+                "rewards reaching the env goal, does not apply: pass high_reward='return' (paper Eq. 4) and "
                 "high_kwargs=dict(n_sampled_goal=0) (no goals to relabel)."
+            )
+        if _init_setup_model and self.return_objective and squash_high_critic:
+            raise ValueError(
+                "squash_high_critic=True keeps the higher level's Q-values below 0, but this env maximises a return "
+                "(it declares `return_objective`), so its rewards can be positive: leave squash_high_critic=None "
+                "(chosen from the env) or pass False."
             )
         if _init_setup_model:
             self._resolve_time_scales()
@@ -220,9 +226,21 @@ class HiTS(HierarchicalAlgorithm):
         return self.level_0
 
     def _default_level_kwargs(self, level: int) -> dict[str, Any]:
-        return {"gamma": 0.99 if level == 0 else 0.97}
+        defaults: dict[str, Any] = {"gamma": 0.99 if level == 0 else 0.97}
+        if level == 1 and self.defaults_version >= 2:
+            defaults["hindsight_sampling"] = "copies"
+        return defaults
+
+    @property
+    def squashes_high_critic(self) -> bool:
+        """Whether the higher level's critic is squashed to (-∞, 0): as set, or unless the env maximises a return."""
+        if self.squash_high_critic is None:
+            return not self.return_objective
+        return bool(self.squash_high_critic)
 
     def _setup_model(self) -> None:
+        # Models saved by earlier versions hold the reward forms' earlier names.
+        self.high_reward = reward_form_from(self.high_reward, "high_reward", warn=False)  # type: ignore[assignment]
         # ``HiTS.load(path, high_kwargs=...)`` sets these as attributes: fold them into the levels they override.
         for name, level in (("low_kwargs", 0), ("high_kwargs", 1)):
             overrides = self.__dict__.pop(name, None)
@@ -248,7 +266,7 @@ class HiTS(HierarchicalAlgorithm):
             1,
             self.observation_space,
             high_action_space,
-            negative_critic=self.squash_high_critic,
+            negative_critic=self.squashes_high_critic,
             buffer_kwargs={"future_offset": 1},
         )
 
@@ -298,14 +316,14 @@ class HiTS(HierarchicalAlgorithm):
         :param desired_goal: the env goals, shape ``(n, goal_dim)``
         :param scaled_actions: the stored higher-level actions, shape ``(n, subgoal_dim + 1)``
         :param segment_steps: env steps each segment lasted, shape ``(n,)``
-        :param env_reward_sum: for ``"summed"``, the actual env return of each segment; ``None`` for hindsight
+        :param env_reward_sum: for ``"return"``, the actual env return of each segment; ``None`` for hindsight
             goals, where every step before the last counts −1 (the env ends the episode on success)
         :return: rewards and terminals (env goal achieved)
         """
         assert self.delta_t_max is not None
         env_rewards = self.compute_env_reward(achieved_goal, desired_goal).reshape(-1)
         success = np.isclose(env_rewards, 0.0)
-        if self.high_reward == "released":
+        if self.high_reward == "goal":
             delta_t = self.decode_delta_t(np.asarray(scaled_actions)[..., -1]).reshape(-1)
             rewards = np.where(success, 0.0, -1.0) - self.delta_t_cost * delta_t / self.delta_t_max
         else:
@@ -335,6 +353,8 @@ class HiTS(HierarchicalAlgorithm):
                 testing=bool(testing[row]),
             )
             state.subgoals_used += 1
+            if self.subgoal_budget is not None and state.subgoals_used == self.subgoal_budget:
+                self._end_episode_at_interrupt(int(env_index))
         rollout.subgoal[env_indices] = subgoals
         rollout.time_left[env_indices] = delta_ts
         rollout.testing[env_indices] = testing
@@ -389,6 +409,8 @@ class HiTS(HierarchicalAlgorithm):
             spec, next_obs["observation"], rollout.subgoal, time_left_next, self.delta_t_max
         )
         time_up = time_left_next <= 0.0
+        # The env may end the current subgoal at an event (Tennis2D: the ball's second bounce).
+        interrupted = subgoals_interrupted(infos) & ~time_up
         subgoal_achieved = time_up & spec.is_achieved(next_low_observation["achieved_goal"], rollout.subgoal)
         truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=bool)
         terminated = dones & ~truncated
@@ -412,7 +434,7 @@ class HiTS(HierarchicalAlgorithm):
             state.episode_return += float(rewards[env_index])
             state.episode_length += 1
             state.episode_success |= bool(infos[env_index].get("is_success", rewards[env_index] == 0))
-            if not (time_up[env_index] or dones[env_index]):
+            if not (time_up[env_index] or dones[env_index] or interrupted[env_index]):
                 continue
             single_next_obs = {key: value[env_index] for key, value in next_obs.items()}
             self._finish_segment(
@@ -422,6 +444,7 @@ class HiTS(HierarchicalAlgorithm):
                 bool(time_up[env_index]),
                 bool(terminated[env_index]),
             )
+            rollout.time_left[env_index] = 0.0  # the next step starts a new timed subgoal
             budget_used = self.subgoal_budget is not None and state.subgoals_used >= self.subgoal_budget
             if dones[env_index] or budget_used:
                 if not dones[env_index]:
@@ -462,14 +485,17 @@ class HiTS(HierarchicalAlgorithm):
             next_obs["desired_goal"][None],
             high_action[None],
             np.array([segment.steps]),
-            env_reward_sum=np.array([segment.env_reward]) if self.high_reward == "summed" else None,
+            env_reward_sum=np.array([segment.env_reward]) if self.high_reward == "return" else None,
         )
         transition = (segment.high_observation, next_obs, high_action, float(reward[0]), terminated, segment.steps)
         state.high_transitions.append(transition)
         stats = self._rollout.stats
-        stats.subgoal_achieved.append(float(subgoal_achieved))
+        if time_up:
+            stats.subgoal_achieved.append(float(subgoal_achieved))
         stats.delta_t.append(segment.delta_t)
-        if segment.testing:
+        # Only a subgoal that came due and was missed is penalized: a segment that the env ended first (its goal
+        # reached, its time limit, an interruption) says nothing about the lower level.
+        if segment.testing and time_up:
             stats.testing_missed.append(float(not subgoal_achieved))
             if not subgoal_achieved:
                 assert self.testing_penalty is not None

@@ -78,6 +78,19 @@ def segment_steps(delta_t: float) -> int:
 
 # Info key of a step whose truncation a hierarchy asked for (the subgoal budget ended the episode).
 HIERARCHY_TRUNCATED_KEY = "hierarchy_truncated"
+# Info key with which an env (or :class:`InterruptSubgoal`) ends the higher level's current subgoal at a step, e.g.
+# Tennis2D at the ball's second bounce, so that a higher-level transition ends exactly at that event.
+INTERRUPT_SUBGOAL_KEY = "interrupt_subgoal"
+
+
+def subgoals_interrupted(infos: list[dict[str, Any]] | tuple[dict[str, Any], ...]) -> np.ndarray:
+    """
+    Per env of a VecEnv step, whether its env ended the current subgoal (``info["interrupt_subgoal"]``).
+
+    :param infos: the step's infos
+    :return: boolean mask
+    """
+    return np.array([bool(info.get(INTERRUPT_SUBGOAL_KEY, False)) for info in infos], dtype=bool)
 
 
 def env_goal_reached(observation: dict[str, np.ndarray], compute_reward: Callable[..., Any]) -> bool:
@@ -143,6 +156,7 @@ class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
         gym.Wrapper.__init__(self, env)
         self._rule: EpisodeEndRule | None = None
         self._end_at_env_goal = False
+        self._end_at_interrupt = False
 
     def end_episodes_at_env_goal(self, enabled: bool) -> None:
         """
@@ -152,6 +166,13 @@ class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
         :param enabled: end them or not
         """
         self._end_at_env_goal = enabled
+
+    def end_episode_at_interrupt(self) -> None:
+        """
+        End the episode at the next step whose info interrupts the current subgoal (``info["interrupt_subgoal"]``):
+        the hierarchy asks for it when its last budgeted subgoal starts; a reset clears it.
+        """
+        self._end_at_interrupt = True
 
     def request_episode_end(self, rule: EpisodeEndRule | None = None) -> None:
         """
@@ -164,9 +185,10 @@ class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         observation, reward, terminated, truncated, info = self.env.step(action)
         rule, self._rule = self._rule, None
-        if not (terminated or truncated) and (rule is not None or self._end_at_env_goal):
+        interrupted = self._end_at_interrupt and bool(info.get(INTERRUPT_SUBGOAL_KEY, False))
+        if not (terminated or truncated) and (rule is not None or self._end_at_env_goal or interrupted):
             compute_reward = getattr(self.env.unwrapped, "compute_reward", None)
-            ends = rule is not None and rule.holds(observation, compute_reward)
+            ends = interrupted or (rule is not None and rule.holds(observation, compute_reward))
             if not ends and self._end_at_env_goal and compute_reward is not None:
                 ends = env_goal_reached(observation, compute_reward)
             if ends:
@@ -176,7 +198,33 @@ class HierarchyEpisodeEnd(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         self._rule = None
+        self._end_at_interrupt = False
         return self.env.reset(**kwargs)
+
+
+class InterruptSubgoal(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """
+    Ends the higher level's current subgoal at the steps where ``condition(observation, info)`` holds, by setting
+    ``info["interrupt_subgoal"]``: HiTS and HAC then close the current higher-level transition at that step
+    (the lower level's segment is cut and bootstrapped) and emit a new subgoal. Envs can also set the key
+    themselves, as Tennis2D does at the ball's second bounce.
+
+    :param env: the env
+    :param condition: ``(observation, info) -> bool``
+    """
+
+    interrupts_subgoals = True
+
+    def __init__(self, env: gym.Env, condition: Callable[[Any, dict[str, Any]], bool]) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, condition=condition)
+        gym.Wrapper.__init__(self, env)
+        self.condition = condition
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        if self.condition(observation, info):
+            info = {**info, INTERRUPT_SUBGOAL_KEY: True}
+        return observation, reward, terminated, truncated, info
 
 
 class TimedGoalWrapper(gym.Wrapper):

@@ -170,6 +170,8 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
             low_observation_indices=list(range(6)),
         )
         self.hindsight_goal_filter = second_bounce_goals
+        # Steps set ``info["interrupt_subgoal"]`` at the second bounce (see `step`).
+        self.interrupts_subgoals = True
 
         self._desired_goal = np.array([0.5, 1.0, 1.0, 1.0], dtype=np.float32)
         self._n_bounces = 0
@@ -396,6 +398,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         :param action: relative torques in [-1, 1]³ (clipped)
         :return: observation dict, reward (0 success, -1 otherwise), terminated (success), truncated (always False;
             the registered TimeLimit truncates), info with ``is_success``, ``n_bounces``, ``racket_hits``, ``ball_out``
+            and ``interrupt_subgoal`` (the ball bounces for the second time: hierarchies end their current subgoal)
         """
         relative_torques = [min(max(float(relative), -1.0), 1.0) for relative in np.asarray(action).reshape(3)]
         self._bounces_this_step = 0
@@ -415,7 +418,11 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         reward = 0.0 if is_success else -1.0
         if self.render_mode == "human":
             self.render()
-        return observation, reward, is_success, False, self._info(is_success)
+        info = self._info(is_success)
+        # The second bounce decides the episode: the hierarchy ends its current subgoal there, so that one
+        # higher-level transition ends at the only achieved goal its hindsight goals may use.
+        info["interrupt_subgoal"] = bouncing_second_time
+        return observation, reward, is_success, False, info
 
     def _observe(self, bouncing_second_time: bool) -> dict[str, np.ndarray]:
         """Assemble the observation dict from the simulation state (plain floats first: cheaper than NumPy)."""

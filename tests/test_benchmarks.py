@@ -523,18 +523,22 @@ def test_resumed_runs_keep_the_hindsight_sampling_they_started_with() -> None:
         gym.make("MomentumGate-v1"),
         subgoal_budget=None,
         delta_t_max=50,
-        low_kwargs=dict(future_pairs=True, fractional_time_left=True),
+        low_kwargs=dict(hindsight_sampling="pair", fractional_time_left=True),
+        high_kwargs=dict(hindsight_sampling="transition"),
     )
-    pairs_and_fractions = {"future_pairs": True, "fractional_time_left": True, "stored_copies": False}
-    both_off = {"future_pairs": False, "fractional_time_left": False, "stored_copies": False}
+    pairs_and_fractions = {"hindsight_sampling": "pair", "fractional_time_left": True}
+    both_off = {"hindsight_sampling": "transition", "fractional_time_left": False}
     assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]
-    # Records from before the options (and buffers lost on a fresh machine): those runs sampled with all off.
+    # Records from before the options (and buffers lost on a fresh machine): those runs sampled as SB3 does.
     reproduce.set_hindsight_sampling(hits, None)
     assert reproduce.hindsight_sampling(hits) == [both_off, both_off]
     reproduce.set_hindsight_sampling(hits, [pairs_and_fractions, both_off])
     assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, both_off]
-    copies = {**both_off, "stored_copies": True}
-    reproduce.set_hindsight_sampling(hits, [pairs_and_fractions, copies])
+    copies = {**both_off, "hindsight_sampling": "copies"}
+    # Records of the boolean options' time name the same draws.
+    earlier_copies = {"future_pairs": False, "fractional_time_left": False, "stored_copies": True}
+    earlier_pairs = {"future_pairs": True, "fractional_time_left": True}
+    reproduce.set_hindsight_sampling(hits, [earlier_pairs, earlier_copies])
     assert reproduce.hindsight_sampling(hits) == [pairs_and_fractions, copies] and hits.high.replay_buffer.stored_copies
 
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, normalized_time_left
+from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, HindsightSampling, normalized_time_left
 
 DELTA_T_MAX = 10.0
 
@@ -256,7 +256,7 @@ def pair_shares(transitions, goals):
 
 @pytest.mark.parametrize("future_pairs", [True, False])
 def test_future_pairs_are_uniform_over_a_segments_pairs(future_pairs):
-    buffer = make_timed_buffer(n_sampled_goal=1_000_000, future_pairs=future_pairs)
+    buffer = make_timed_buffer(n_sampled_goal=1_000_000, hindsight_sampling="pair" if future_pairs else "transition")
     achieved = np.array([0.1, 0.2, 0.3])
     add_segment(buffer, achieved)
     np.random.seed(6)
@@ -274,7 +274,7 @@ def test_future_pairs_are_uniform_over_a_segments_pairs(future_pairs):
 
 
 def test_future_pairs_with_strictly_later_goals():
-    buffer = make_goal_buffer(n_sampled_goal=1_000_000, future_offset=1, future_pairs=True)
+    buffer = make_goal_buffer(n_sampled_goal=1_000_000, future_offset=1, hindsight_sampling="pair")
     achieved = np.array([1.0, 2.0, 3.0, 4.0])
     add_goal_episode(buffer, achieved)
     add_goal_episode(buffer, np.array([9.0]))  # one transition: no later goal, never relabeled
@@ -291,7 +291,7 @@ def test_future_pairs_with_strictly_later_goals():
 
 
 def test_future_pairs_of_transitions_that_may_be_relabeled_stay_uniform():
-    buffer = make_goal_buffer(n_sampled_goal=1_000_000, future_pairs=True)
+    buffer = make_goal_buffer(n_sampled_goal=1_000_000, hindsight_sampling="pair")
     achieved = np.array([1.0, 2.0, 3.0])
     add_goal_episode(buffer, achieved)
     buffer.hindsight[2, 0] = False  # the last transition may not get a hindsight goal, but may serve as one
@@ -315,7 +315,7 @@ def _subset(samples, mask):
 
 
 def test_future_pairs_keep_the_relabeled_values_of_the_moved_transition():
-    buffer = make_timed_buffer(n_sampled_goal=1_000_000, future_pairs=True)
+    buffer = make_timed_buffer(n_sampled_goal=1_000_000, hindsight_sampling="pair")
     achieved = np.array([0.1, 0.2, 0.3, 0.4])
     add_segment(buffer, achieved, delta_t=4.0)
     np.random.seed(8)
@@ -355,27 +355,33 @@ def test_fractional_time_left_spans_the_step_before_the_goal_is_due():
 
 
 def test_buffers_pickled_before_pair_sampling_keep_sampling_as_they_did():
-    buffer = make_timed_buffer(future_pairs=True, fractional_time_left=True)
+    buffer = make_timed_buffer(hindsight_sampling="pair", fractional_time_left=True)
     state = buffer.__getstate__()
-    del state["future_pairs"], state["fractional_time_left"], state["stored_copies"]
+    del state["hindsight_sampling"], state["fractional_time_left"], state["goal_candidates"]
     restored = HierarchicalReplayBuffer.__new__(HierarchicalReplayBuffer)
     restored.__setstate__(state)
-    assert restored.future_pairs is False and restored.fractional_time_left is False
-    assert restored.stored_copies is False
+    assert restored.hindsight_sampling == HindsightSampling.TRANSITION and restored.fractional_time_left is False
+    # Buffers of the boolean options' time sample as those said.
+    for flags, sampling in (({"stored_copies": True}, "copies"), ({"future_pairs": True}, "pair")):
+        older = {key: value for key, value in state.items() if key != "hindsight_sampling"}
+        restored = HierarchicalReplayBuffer.__new__(HierarchicalReplayBuffer)
+        restored.__setstate__({**older, "future_pairs": False, "stored_copies": False, **flags})
+        assert restored.hindsight_sampling == HindsightSampling(sampling)
+        assert "stored_copies" not in restored.__dict__ and "future_pairs" not in restored.__dict__
+    np.testing.assert_array_equal(restored.goal_candidates, buffer.goal_candidates)
 
 
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"timed_goals": True, "future_pairs": True, "goal_selection_strategy": "final"}, "'future' strategy"),
-        ({"future_pairs": True, "hindsight_goal_filter": lambda goals: goals[..., 0] > 0}, "hindsight_goal_filter"),
+        ({"timed_goals": True, "hindsight_sampling": "pair", "goal_selection_strategy": "final"}, "'future' strategy"),
+        ({"hindsight_sampling": "pair", "hindsight_goal_filter": lambda goals: goals[..., 0] > 0}, "goal filter"),
         ({"fractional_time_left": True}, "timed_goals=False"),
-        ({"stored_copies": True, "goal_selection_strategy": "final"}, "'future' strategy"),
-        ({"stored_copies": True, "future_pairs": True}, "set one"),
-        ({"stored_copies": True, "hindsight_goal_filter": lambda goals: goals[..., 0] > 0}, "hindsight_goal_filter"),
+        ({"hindsight_sampling": "copies", "goal_selection_strategy": "final"}, "'future' strategy"),
+        ({"hindsight_sampling": "everything"}, "is not one of"),
     ],
 )
-def test_pair_sampling_options_refuse_what_they_cannot_do(kwargs, message):
+def test_sampling_options_refuse_what_they_cannot_do(kwargs, message):
     space = timed_space() if kwargs.get("timed_goals") else goal_space()
     extra = {"delta_t_max": DELTA_T_MAX} if kwargs.get("timed_goals") else {}
     with pytest.raises(ValueError, match=message):
@@ -390,18 +396,20 @@ def add_higher_level_episode_with_penalties(buffer, n_subgoals=10, penalties=(2,
 
 
 def test_stored_copies_are_min_k_and_the_future_transitions():
-    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, stored_copies=True)
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, hindsight_sampling="copies")
     add_higher_level_episode_with_penalties(buffer)
     # Transition i of 10 has 9 - i strictly later ones: min(3, 9 - i); the penalties get none.
     np.testing.assert_array_equal(buffer.hindsight_copies(np.arange(13)), [3, 3, 3, 3, 3, 3, 3, 2, 1, 0, 0, 0, 0])
-    inclusive = make_goal_buffer(n_sampled_goal=3, future_offset=0, stored_copies=True)
+    inclusive = make_goal_buffer(n_sampled_goal=3, future_offset=0, hindsight_sampling="copies")
     add_goal_episode(inclusive, np.array([1.0, 2.0, 3.0]))
     np.testing.assert_array_equal(inclusive.hindsight_copies(np.arange(3)), [3, 2, 1])
 
 
 @pytest.mark.parametrize("stored_copies", [False, True])
 def test_stored_copies_give_the_original_batch_composition(stored_copies):
-    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, stored_copies=stored_copies)
+    buffer = make_goal_buffer(
+        n_sampled_goal=3, future_offset=1, hindsight_sampling="copies" if stored_copies else "transition"
+    )
     add_higher_level_episode_with_penalties(buffer)
     np.random.seed(4)
     samples = buffer.sample(200_000)
@@ -423,7 +431,7 @@ def test_stored_copies_give_the_original_batch_composition(stored_copies):
 
 
 def test_stored_copies_skip_overwritten_episodes():
-    buffer = make_goal_buffer(buffer_size=5, n_sampled_goal=1, stored_copies=True)
+    buffer = make_goal_buffer(buffer_size=5, n_sampled_goal=1, hindsight_sampling="copies")
     add_goal_episode(buffer, np.array([1.0, 1.0, 1.0]), goal=5.0)
     add_goal_episode(buffer, np.array([2.0, 2.0, 2.0]), goal=6.0)  # wraps and cuts the first episode
     samples = buffer.sample(500)
@@ -433,13 +441,13 @@ def test_stored_copies_skip_overwritten_episodes():
 def test_stored_copies_count_penalties_out_with_inclusive_goals_too():
     # HAC's levels take goals from the transition's own next state (future_offset=0): a one-step penalty
     # episode would have one candidate, but it has no hindsight, so no copies.
-    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=0, stored_copies=True)
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=0, hindsight_sampling="copies")
     add_higher_level_episode_with_penalties(buffer, n_subgoals=4, penalties=(1,))
     np.testing.assert_array_equal(buffer.hindsight_copies(np.arange(5)), [3, 3, 2, 1, 0])
 
 
 def test_stored_copies_count_within_an_episode_that_wraps_around():
-    buffer = make_goal_buffer(buffer_size=8, n_sampled_goal=3, future_offset=1, stored_copies=True)
+    buffer = make_goal_buffer(buffer_size=8, n_sampled_goal=3, future_offset=1, hindsight_sampling="copies")
     add_goal_episode(buffer, np.arange(1.0, 6.0), goal=50.0)  # positions 0-4
     add_goal_episode(buffer, np.arange(11.0, 17.0), goal=50.0)  # positions 5, 6, 7, 0, 1, 2
     wrapped = np.array([5, 6, 7, 0, 1, 2])
@@ -453,7 +461,7 @@ def test_stored_copies_count_within_an_episode_that_wraps_around():
 
 def test_stored_copies_hold_none_where_hindsight_goals_are_off():
     # HAC's top level with summed rewards sets her_ratio to 0: no relabeling, with or without stored copies.
-    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, stored_copies=True)
+    buffer = make_goal_buffer(n_sampled_goal=3, future_offset=1, hindsight_sampling="copies")
     add_higher_level_episode_with_penalties(buffer)
     buffer.her_ratio = 0.0
     assert not buffer.hindsight_copies(np.arange(13)).any()
@@ -469,3 +477,26 @@ def test_buffers_pickled_before_stored_copies_bound_the_draw_by_their_longest_ep
     restored = HierarchicalReplayBuffer.__new__(HierarchicalReplayBuffer)
     restored.__setstate__(state)
     assert restored._longest_episode == 10
+
+
+def test_copies_with_a_goal_filter_count_and_draw_only_accepted_goals():
+    # Goals are accepted only where the achieved goal's first entry is positive: transitions 2 and 4 of 6.
+    buffer = make_goal_buffer(
+        n_sampled_goal=3,
+        future_offset=1,
+        hindsight_sampling="copies",
+        hindsight_goal_filter=lambda goals: goals[..., 0] > 0,
+    )
+    achieved = np.array([-1.0, -1.0, 1.0, -1.0, 2.0, -1.0])
+    add_goal_episode(buffer, achieved)
+    # Strictly later accepted goals: index 0 and 1 see {2, 4}, 2 and 3 see {4}, 4 and 5 none.
+    np.testing.assert_array_equal(buffer.hindsight_copies(np.arange(6)), [2, 2, 1, 1, 0, 0])
+    np.random.seed(0)
+    samples = buffer.sample(4000)
+    relabeled = samples.observations["desired_goal"].numpy()[:, 0]
+    original = buffer.observations["desired_goal"][0, 0, 0]
+    new_goals = relabeled[relabeled != original]
+    assert set(np.unique(new_goals)) == {1.0, 2.0}
+    # Entries: 6 transitions + 6 copies; 6 of 12 carry a hindsight goal, 4 of them goal 2.0 (from 0, 1, 2, 3).
+    assert abs(len(new_goals) / 4000 - 6 / 12) < 0.03
+    assert abs(np.mean(new_goals == 2.0) - 4 / 6) < 0.04

@@ -5,11 +5,11 @@ from helpers import force_actions, start_rollout, step
 from stable_baselines3.common.evaluation import evaluate_policy
 from torch import nn
 
-from sb3_hits import HAC
+from sb3_hits import HAC, InterruptSubgoal
 from sb3_hits.hac import with_time_dimension
 
 
-def make_static_hac(**kwargs):
+def make_static_hac(env=None, **kwargs):
     defaults = dict(
         subgoal_budget=2,
         max_actions=3,
@@ -19,7 +19,7 @@ def make_static_hac(**kwargs):
         seed=0,
     )
     defaults.update(kwargs)
-    return HAC("MultiInputPolicy", make_gate_env(gate=False), **defaults)
+    return HAC("MultiInputPolicy", env if env is not None else make_gate_env(gate=False), **defaults)
 
 
 def test_lower_level_returns_early_on_achievement():
@@ -49,7 +49,8 @@ def test_missed_subgoal_is_relabeled_and_penalized_when_tested():
     np.testing.assert_allclose(high.actions[:2, 0, 0], [-0.1, 0.2], atol=1e-6)
     np.testing.assert_array_equal(high.hindsight[:4, 0], [True, True, False, False])
     np.testing.assert_allclose(high.actions[2:4, 0, 0], [-0.6, -0.6], atol=1e-6)
-    np.testing.assert_array_equal(high.rewards[:4, 0], [-1.0, -1.0, -3.0, -3.0])  # penalty -H
+    # The penalty is minus the tested level's own budget (the top level's: 2), not the child's H = 3.
+    np.testing.assert_array_equal(high.rewards[:4, 0], [-1.0, -1.0, -2.0, -2.0])
 
 
 def test_all_levels_have_log_sigmoid_critics():
@@ -127,29 +128,29 @@ def test_return_objective_envs_get_a_clear_error(tmp_path):
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HiTS
 
-    with pytest.raises(ValueError, match="top_reward='summed'"):
+    with pytest.raises(ValueError, match="top_reward='return'"):
         HAC("MultiInputPolicy", gym.make("BallInCup-v1"))
     hac = HAC(
         "MultiInputPolicy",
         gym.make("BallInCup-v1"),
-        top_reward="summed",
+        top_reward="return",
         subgoal_budget=20,
         learner_kwargs=dict(buffer_size=2000, batch_size=8, policy_kwargs=dict(net_arch=[8])),
     )
     hac.learn(300)
     assert hac.level_1.replay_buffer.her_ratio == 0.0
-    with pytest.raises(ValueError, match="high_reward='summed'"):
+    with pytest.raises(ValueError, match="high_reward='return'"):
         HiTS("MultiInputPolicy", gym.make("BallInCup-v1"))
     # The supported form builds, saves and loads.
     model = HiTS(
         "MultiInputPolicy",
         gym.make("BallInCup-v1"),
-        high_reward="summed",
+        high_reward="return",
         high_kwargs=dict(n_sampled_goal=0),
         learner_kwargs=dict(buffer_size=1000),
     )
     model.save(tmp_path / "hits")
-    assert HiTS.load(tmp_path / "hits", env=gym.make("BallInCup-v1")).high_reward == "summed"
+    assert HiTS.load(tmp_path / "hits", env=gym.make("BallInCup-v1")).high_reward == "return"
 
 
 def test_hac_predicts_without_an_env(tmp_path):
@@ -161,10 +162,58 @@ def test_hac_predicts_without_an_env(tmp_path):
     np.testing.assert_array_equal(action, model.predict(observation, deterministic=True)[0])
 
 
-def test_summed_top_reward_is_the_segment_return_minus_c():
-    model = make_static_hac(top_reward="summed", subgoal_cost=1.0)
+def test_return_top_reward_is_the_segment_return_minus_c():
+    model = make_static_hac(top_reward="return", subgoal_cost=1.0)
     force_actions(model, {1: [-0.6], 0: [1.0]})  # missed subgoals, 3 steps each, budget 2
     start_rollout(model)
     step(model, 6)
     # Each top-level action lasted 3 env steps of reward -1: -3 - c.
     np.testing.assert_array_equal(model.level_1.replay_buffer.rewards[:2, 0], [-4.0, -4.0])
+
+
+def test_discounts_and_strictly_later_goals_per_level():
+    model = make_static_hac(n_levels=3, max_actions=[3, 3])
+    assert [learner.gamma for learner in model.levels] == [0.99, 0.99, 0.97]
+    assert [learner.replay_buffer.future_offset for learner in model.levels] == [1, 1, 1]
+    assert all(learner.replay_buffer.stored_copies for learner in model.levels)
+    # A middle level's penalty is minus its own max_actions; the top's minus the budget.
+    assert (model._testing_penalty(1), model._testing_penalty(2)) == (-3.0, -2.0)
+
+
+def test_levels_below_a_tested_subgoal_stay_stochastic_unless_asked():
+    for deterministic_testing in (False, True):
+        calls = []
+        model = make_static_hac(testing_fraction=1.0, deterministic_testing=deterministic_testing)
+        force_actions(model, {1: [-0.6], 0: [1.0]}, calls)
+        start_rollout(model)
+        step(model, 2)
+        low_flags = [bool(np.all(flags)) for level, flags in calls if level == 0]
+        assert low_flags == [deterministic_testing] * 2
+
+
+def test_a_tested_subgoal_cut_short_by_the_env_goal_is_not_penalized():
+    # Env goal 0.5 is reached at step 9 under a subgoal at 0.9 with H = 10: the child never used its actions.
+    model = make_static_hac(testing_fraction=1.0, max_actions=10, env=make_gate_env(gate=False, goal_range=(0.5, 0.5)))
+    force_actions(model, {1: [0.9], 0: [1.0]})
+    start_rollout(model)
+    step(model, 9)
+    high = model.level_1.replay_buffer
+    assert model._episode_num == 1 and high.pos == 1
+    assert high.rewards[0, 0] == 0.0 and high.dones[0, 0] == 1.0
+
+
+def test_an_interruption_ends_every_level_below_the_top():
+    env = InterruptSubgoal(
+        make_gate_env(gate=False, goal_range=(0.95, 0.95)),
+        lambda observation, info: abs(float(observation["observation"][0]) + 0.1) < 1e-6,
+    )
+    model = make_static_hac(testing_fraction=1.0, max_actions=10, env=env)
+    force_actions(model, {1: [0.9], 0: [1.0]})
+    start_rollout(model)
+    step(model, 3)  # x: -0.3, -0.2, -0.1: interrupted after 3 of 10 actions
+    low = model.level_0.replay_buffer
+    assert low.pos == 3 and model._rollout.counts[0, 1] == 1 and model._rollout.needs_goal[0, 0]
+    np.testing.assert_array_equal(low.timeouts[:3, 0], [0.0, 0.0, 1.0])  # cut short: bootstrapped
+    transition = model._rollout.episodes[0][1].transitions[0]
+    np.testing.assert_allclose(transition[2], [-0.1], atol=1e-6)  # relabeled to the reached x
+    assert model._rollout.episodes[0][1].penalties == []

@@ -1,3 +1,5 @@
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-from sb3_hits import HiTS, SubgoalSpec
+from sb3_hits import HindsightSampling, HiTS, InterruptSubgoal, SubgoalSpec
 from sb3_hits.buffers import TIME_LEFT_KEY
 
 # Δt_max = 10: a scaled Δt of -0.5 is Δt = 2.5, so the lower level acts for ⌈2.5⌉ = 3 steps.
@@ -122,19 +124,20 @@ def test_penalty_only_for_missed_testing_subgoals_and_never_relabeled():
     )
 
 
-def test_lower_level_is_deterministic_while_testing():
+def test_lower_level_is_deterministic_while_testing_only_when_asked():
     calls = []
-    model = make_static_hits(testing_fraction=1.0)
+    model = make_static_hits(testing_fraction=1.0, deterministic_testing=True)
     force_actions(model, {1: [-0.1, DELTA_T_2_5]}, calls)
     start_rollout(model)
     step(model, 2)
     low_calls = [deterministic for level, deterministic in calls if level == 0]
     assert all(bool(np.all(flags)) for flags in low_calls)
-    released = make_static_hits(testing_fraction=1.0, deterministic_testing=False)
+    stochastic = make_static_hits(testing_fraction=1.0)  # the default
+    assert stochastic.deterministic_testing is False
     calls.clear()
-    force_actions(released, {1: [-0.1, DELTA_T_2_5]}, calls)
-    start_rollout(released)
-    step(released, 2)
+    force_actions(stochastic, {1: [-0.1, DELTA_T_2_5]}, calls)
+    start_rollout(stochastic)
+    step(stochastic, 2)
     assert not any(bool(np.any(flags)) for level, flags in calls if level == 0)
 
 
@@ -146,7 +149,7 @@ def test_high_level_rewards_of_both_forms():
     rewards, terminals = model.high_level_reward(achieved, goal, actions, np.array([4, 4]))
     np.testing.assert_allclose(rewards, [0.0 - 2.0 * 0.5, -1.0 - 2.0 * 0.5])
     np.testing.assert_array_equal(terminals, [True, False])
-    summed = make_static_hits(high_reward="summed", subgoal_cost=1.0)
+    summed = make_static_hits(high_reward="return", subgoal_cost=1.0)
     rewards, _ = summed.high_level_reward(achieved, goal, actions, np.array([4, 4]), env_reward_sum=np.array([-3, -4]))
     np.testing.assert_allclose(rewards, [-4.0, -5.0])
     # Hindsight goals: every step before the last counts -1, the last step the env reward (0 on success).
@@ -402,20 +405,112 @@ def test_load_applies_level_overrides(tmp_path):
     assert loaded.low.learning_rate == model.low.learning_rate
 
 
-def test_hindsight_sampling_options_reach_the_lower_levels_buffer():
+def test_hindsight_sampling_options_reach_the_levels_buffers():
     model = make_static_hits()
     low, high = model.low.replay_buffer, model.high.replay_buffer
-    assert not low.future_pairs and not low.fractional_time_left
-    assert not high.future_pairs and not high.fractional_time_left
-    original = make_static_hits(low_kwargs=dict(future_pairs=True, fractional_time_left=True)).low.replay_buffer
-    assert original.future_pairs and original.fractional_time_left
+    # The defaults: SB3's draw at the lower level, stored copies at the higher one.
+    assert low.hindsight_sampling == HindsightSampling.TRANSITION and not low.fractional_time_left
+    assert high.hindsight_sampling == HindsightSampling.COPIES and not high.fractional_time_left
+    chosen = make_static_hits(low_kwargs=dict(hindsight_sampling="pair", fractional_time_left=True)).low.replay_buffer
+    assert chosen.hindsight_sampling == HindsightSampling.PAIR and chosen.fractional_time_left
     with pytest.raises(ValueError, match="'future' strategy"):
-        make_static_hits(low_kwargs=dict(goal_selection_strategy="final", future_pairs=True))
+        make_static_hits(low_kwargs=dict(goal_selection_strategy="final", hindsight_sampling="pair"))
     with pytest.raises(ValueError, match="only HiTS's lower level"):
         make_static_hits(high_kwargs=dict(fractional_time_left=True))
     with pytest.raises(ValueError, match="hindsight goal filter"):
-        make_static_hits(hindsight_goal_filter=lambda goals: goals[..., 0] > 0, high_kwargs=dict(future_pairs=True))
-    assert not high.stored_copies
-    assert make_static_hits(high_kwargs=dict(stored_copies=True)).high.replay_buffer.stored_copies
-    with pytest.raises(ValueError, match="`stored_copies` cannot be combined with the env's hindsight goal filter"):
-        make_static_hits(hindsight_goal_filter=lambda goals: goals[..., 0] > 0, high_kwargs=dict(stored_copies=True))
+        make_static_hits(
+            hindsight_goal_filter=lambda goals: goals[..., 0] > 0, high_kwargs=dict(hindsight_sampling="pair")
+        )
+    with pytest.raises(ValueError, match="is not one of 'transition', 'pair', 'copies'"):
+        make_static_hits(high_kwargs=dict(hindsight_sampling="stored"))
+    # Copies and a goal filter go together (Tennis2D's higher level).
+    filtered = make_static_hits(hindsight_goal_filter=lambda goals: goals[..., 0] > 0)
+    assert filtered.high.replay_buffer.stored_copies
+
+
+def test_earlier_sampling_flags_are_accepted_with_a_deprecation_warning():
+    with pytest.warns(DeprecationWarning, match="hindsight_sampling='pair' or 'copies'"):
+        model = make_static_hits(low_kwargs=dict(future_pairs=True), high_kwargs=dict(stored_copies=False))
+    assert model.low.replay_buffer.hindsight_sampling == HindsightSampling.PAIR
+    assert model.high.replay_buffer.hindsight_sampling == HindsightSampling.TRANSITION
+
+
+def test_a_tested_segment_that_reaches_the_env_goal_is_not_penalized():
+    # Goal 0.5: from -0.4 at full speed the env goal is reached at step 9, before Δt = 10 is up.
+    env = make_gate_env(gate=False, goal_range=(0.5, 0.5))
+    model = HiTS(
+        "MultiInputPolicy",
+        env,
+        subgoal_budget=2,
+        delta_t_max=10.0,
+        testing_fraction=1.0,
+        random_action_fraction=0.0,
+        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9),
+        seed=0,
+    )
+    force_actions(model, {1: [0.9, 1.0], 0: FULL_SPEED})
+    start_rollout(model)
+    step(model, 9)
+    buffer = high_buffer(model)
+    assert model._episode_num == 1
+    assert buffer.pos == 1  # the segment's transition, no penalty
+    np.testing.assert_array_equal(buffer.hindsight[:1, 0], [True])
+    assert buffer.rewards[0, 0] == 0.0 and buffer.dones[0, 0] == 1.0 and buffer.timeouts[0, 0] == 0.0
+
+
+def crossing(x_value):
+    return lambda observation, info: abs(float(observation["observation"][0]) - x_value) < 1e-6
+
+
+def test_an_interruption_ends_the_segment_at_that_step():
+    # Δt = 10, but the env interrupts when x reaches -0.1 (after 3 steps from -0.4 at full speed).
+    env = InterruptSubgoal(make_gate_env(gate=False, goal_range=(0.95, 0.95)), crossing(-0.1))
+    model = HiTS(
+        "MultiInputPolicy",
+        env,
+        subgoal_budget=2,
+        delta_t_max=10.0,
+        testing_fraction=1.0,
+        random_action_fraction=0.0,
+        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9),
+        seed=0,
+    )
+    force_actions(model, {1: [0.9, 1.0], 0: FULL_SPEED})
+    start_rollout(model)
+    step(model, 3)
+    low, high = model.low.replay_buffer, high_buffer(model)
+    assert low.pos == 3 and high.pos == 0  # the high episode is stored when it ends
+    np.testing.assert_array_equal(low.dones[:3, 0], [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(low.timeouts[:3, 0], [0.0, 0.0, 1.0])  # cut short: bootstrapped
+    transition = model._rollout.envs[0].high_transitions[0]
+    # Relabeled to the reached x = -0.1, its Δt to the elapsed 3 steps minus U(0, 1): in (2, 3].
+    np.testing.assert_allclose(transition[2][0], -0.1, atol=1e-6)
+    assert 2.0 <= model.decode_delta_t(transition[2][-1]) <= 3.0
+    assert transition[5] == 3
+    assert model._rollout.envs[0].penalty_transitions == []  # an interrupted subgoal is not judged
+    assert model._rollout.time_left[0] == 0.0 and model._rollout.envs[0].subgoals_used == 1
+    step(model, 10)  # the second (last) subgoal runs its 10 steps: the budget ends the episode
+    assert model._episode_num == 1 and low.pos == 13
+    np.testing.assert_array_equal(high.segment_steps[:2, 0], [3, 10])
+
+
+def test_an_interruption_of_the_last_subgoal_ends_the_episode_through_the_wrapper():
+    env = InterruptSubgoal(make_gate_env(gate=False, goal_range=(0.95, 0.95)), crossing(-0.1))
+    model = HiTS(
+        "MultiInputPolicy",
+        env,
+        subgoal_budget=1,
+        delta_t_max=10.0,
+        random_action_fraction=0.0,
+        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9),
+        seed=0,
+    )
+    force_actions(model, {1: [0.9, 1.0], 0: FULL_SPEED})
+    start_rollout(model)
+    assert model._interrupting_envs
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no direct reset: the wrapper truncated the step
+        step(model, 3)
+    assert model._episode_num == 1
+    assert model._step_locals["infos"][0].get("hierarchy_truncated") is True
+    np.testing.assert_array_equal(high_buffer(model).segment_steps[:1, 0], [3])

@@ -2,11 +2,14 @@
 #
 #   n_levels          levels of the hierarchy (the paper uses 2)
 #   subgoal_budget    subgoals the top level emits per episode; each level below gets H = (T / budget) actions
-#                     per subgoal (the T / budget of HiTS on the same env)
+#                     per subgoal unless max_actions says otherwise
 #   learner_kwargs    what every level shares; level_kwargs: one dict per level, lowest first
 #   time_in_subgoal   HAC+time (PlatformsTime-v1)
-# The paper tuned HAC on Platforms only (SPEC §5); the other entries start from the HiTS values of the same env
-# and are marked "not tuned". The discount 0.98 (HAC's default) is not tuned either.
+# Values are the authors' tuned HAC configurations (RELEASED_CONFIGS §3) where they exist; entries marked
+# "not tuned" start from the HiTS values of the same env. Every entry uses HAC's defaults otherwise: γ 0.99 below
+# the top and 0.97 at the top, testing penalty minus the tested level's own budget, hindsight goals from strictly
+# later transitions drawn as stored copies (hindsight_sampling: copies), stochastic levels while a subgoal is
+# tested (deterministic_testing: false).
 # Override any value on the command line, e.g. `-params level_1.ent_coef:0.5 tau:0.01`.
 
 Platforms-v1:
@@ -20,10 +23,9 @@ Platforms-v1:
     batch_size: 1024
     gradient_steps: 0.5
     learning_starts: 20000
-    gamma: 0.98  # not tuned
     policy_kwargs: {net_arch: [32, 32]}
   level_kwargs:
-    - {ent_coef: 0.0046}
+    - {buffer_size: 5000000, ent_coef: 0.0046}
     - {ent_coef: 1.69}
 
 # Platforms on the original's Box2D physics (a twin of Platforms-v1 to compare the engines).
@@ -38,10 +40,9 @@ PlatformsBox2D-v1:  # the values of HAC on Platforms-v1
     batch_size: 1024
     gradient_steps: 0.5
     learning_starts: 20000
-    gamma: 0.98  # not tuned
     policy_kwargs: {net_arch: [32, 32]}
   level_kwargs:
-    - {ent_coef: 0.0046}
+    - {buffer_size: 5000000, ent_coef: 0.0046}
     - {ent_coef: 1.69}
 
 # HAC+time: the subgoal gets a desired time (the observation's last entry is the episode time).
@@ -57,45 +58,42 @@ PlatformsTime-v1:  # not tuned: the values of HAC on Platforms-v1
     batch_size: 1024
     gradient_steps: 0.5
     learning_starts: 20000
-    gamma: 0.98
     policy_kwargs: {net_arch: [32, 32]}
   level_kwargs:
-    - {ent_coef: 0.0046}
+    - {buffer_size: 5000000, ent_coef: 0.0046}
     - {ent_coef: 1.69}
 
-Drawbridge-v1:  # not tuned: HiTS's values on Drawbridge-v1
+Drawbridge-v1:
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy
   n_levels: 2
   subgoal_budget: 5
   learner_kwargs:
-    learning_rate: 7.23e-5
-    tau: 0.314
-    batch_size: 256
-    gradient_steps: 1.0
+    learning_rate: 2.147e-4
+    tau: 0.20307
+    batch_size: 1024
+    gradient_steps: 0.07
     learning_starts: 0
-    gamma: 0.98
     policy_kwargs: {net_arch: [32, 32]}
   level_kwargs:
-    - {ent_coef: 0.0541}
-    - {ent_coef: 0.0207}
+    - {ent_coef: 0.001009, n_sampled_goal: 4}
+    - {ent_coef: auto, target_entropy: -0.04568}
 
-Tennis2D-v1:  # not tuned: HiTS's values on Tennis2D-v1
+Tennis2D-v1:
   n_timesteps: !!float 2e7
   policy: MultiInputPolicy
   n_levels: 2
   subgoal_budget: 8
   learner_kwargs:
-    learning_rate: 5.68e-4
-    tau: 8.9e-5
+    learning_rate: 6.913e-5
+    tau: 6.278e-4
     batch_size: 1024
-    gradient_steps: 0.07
-    learning_starts: 20000
-    gamma: 0.98
+    gradient_steps: 0.1
+    learning_starts: 20000  # not given
     policy_kwargs: {net_arch: [64, 64, 64]}
   level_kwargs:
-    - {ent_coef: auto, target_entropy: -3.0}
-    - {ent_coef: auto}
+    - {buffer_size: 20000000, ent_coef: 2.905e-4}
+    - {ent_coef: auto, target_entropy: -10.018}
 
 # Tennis2D on the original's Box2D physics (a twin of Tennis2D-v1 to compare the engines).
 Tennis2DBox2D-v1:  # the values of HAC on Tennis2D-v1
@@ -104,80 +102,82 @@ Tennis2DBox2D-v1:  # the values of HAC on Tennis2D-v1
   n_levels: 2
   subgoal_budget: 8
   learner_kwargs:
-    learning_rate: 5.68e-4
-    tau: 8.9e-5
+    learning_rate: 6.913e-5
+    tau: 6.278e-4
     batch_size: 1024
-    gradient_steps: 0.07
-    learning_starts: 20000
-    gamma: 0.98
+    gradient_steps: 0.1
+    learning_starts: 20000  # not given
     policy_kwargs: {net_arch: [64, 64, 64]}
   level_kwargs:
-    - {ent_coef: auto, target_entropy: -3.0}
-    - {ent_coef: auto}
+    - {buffer_size: 20000000, ent_coef: 2.905e-4}
+    - {ent_coef: auto, target_entropy: -10.018}
 
-UR5Reacher-v1:  # not tuned: HiTS's values on UR5Reacher-v1
+UR5Reacher-v1:
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy
   n_levels: 2
   subgoal_budget: 24
+  max_actions: 25
   learner_kwargs:
-    learning_rate: 4.97e-4
-    tau: 0.0273
+    learning_rate: 4.332e-3
+    tau: 0.01199
     batch_size: 1024
     gradient_steps: 0.07
-    learning_starts: 5000
-    gamma: 0.98
+    learning_starts: 5000  # not given
+    goal_selection_strategy: episode  # hindsight goals from the whole episode at both levels
+    hindsight_sampling: transition
     policy_kwargs: {net_arch: [64, 64, 64]}
   level_kwargs:
-    - {ent_coef: 5.3e-4}
-    - {ent_coef: auto}
+    - {ent_coef: 0.02822}
+    - {ent_coef: 0.4880}
 
-PendulumHAC-v1:  # not tuned: HiTS's values on PendulumHAC-v1
+PendulumHAC-v1:
   n_timesteps: !!float 1.5e5
   policy: MultiInputPolicy
   n_levels: 2
-  subgoal_budget: 22
+  subgoal_budget: 27
+  max_actions: 37
   learner_kwargs:
-    learning_rate: 6.44e-3
-    tau: 0.0126
+    learning_rate: 1.707e-3
+    tau: 0.01698
     batch_size: 256
     gradient_steps: 1.0
-    learning_starts: 5000
-    gamma: 0.98
+    learning_starts: 5000  # not given
     policy_kwargs: {net_arch: [32, 32]}
   level_kwargs:
-    - {ent_coef: auto, target_entropy: -2.6}
-    - {ent_coef: 2.525}
+    - {ent_coef: 9.59e-5, goal_selection_strategy: episode, hindsight_sampling: transition}
+    - {ent_coef: 0.3715, gamma: 0.99}
 
-AntFourRooms-v1:  # not tuned
+AntFourRooms-v1:
   n_timesteps: !!float 1.2e6
   policy: MultiInputPolicy
   n_levels: 2
-  subgoal_budget: 22
+  subgoal_budget: 17
+  max_actions: 27
   learner_kwargs:
-    learning_rate: 3.0e-4
-    tau: 0.005
+    tau: 0.001710
     batch_size: 1024
-    gradient_steps: 0.1
-    learning_starts: 10000
-    gamma: 0.98
-    ent_coef: auto
+    gradient_steps: 0.07
+    learning_starts: 10000  # not given
     policy_kwargs: {net_arch: [64, 64, 64]}
+  level_kwargs:
+    - {learning_rate: 1.652e-3, ent_coef: 0.04873}
+    - {learning_rate: 1.291e-3, ent_coef: auto, target_entropy: -4.80}
 
-# Ball in cup maximises a return: the top level is rewarded with the summed env reward minus c (paper Eq. 4).
+# Ball in cup maximises a return: the top level is rewarded with the env return minus c (paper Eq. 4), with an
+# unsquashed critic.
 BallInCup-v1:  # not tuned
   n_timesteps: !!float 3e5
   policy: MultiInputPolicy
   n_levels: 2
   subgoal_budget: 20
-  top_reward: summed
+  top_reward: return
   learner_kwargs:
     learning_rate: 3.0e-4
     tau: 0.005
     batch_size: 256
     gradient_steps: 0.5
     learning_starts: 5000
-    gamma: 0.98
     ent_coef: auto
     policy_kwargs: {net_arch: [64, 64]}
 
@@ -191,5 +191,4 @@ MomentumGate-v1:  # not tuned: the project's small timing task, HiTS's settings
     batch_size: 256
     learning_rate: 1.0e-3
     gradient_steps: 0.5
-    gamma: 0.98
     policy_kwargs: {net_arch: [64, 64]}

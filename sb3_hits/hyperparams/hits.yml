@@ -6,9 +6,13 @@
 #   low_kwargs        the lower level (level 0): entropy coefficient and discount;
 #   high_kwargs       the higher level (level 1);
 #   ent_coef          a float is a fixed α; "auto" is SAC's entropy tuning towards target_entropy;
-#   delta_t_cost      w of the released reward form (0 if the goal is reached, else -1) - w·Δt/Δt_max;
+#   delta_t_cost      w of the "goal" reward form (0 if the goal is reached, else -1) - w·Δt/Δt_max;
 #   subgoal_budget    timed subgoals per episode; Δt_max = T / subgoal_budget.
 # A value marked "not tuned" is not given by the paper: it is a sensible choice, not a tuned one.
+# Every entry otherwise runs on HiTS's defaults: the lower level stays stochastic while a subgoal is tested
+# (deterministic_testing: false), the higher level's batches are drawn as stored hindsight copies
+# (high_kwargs.hindsight_sampling: copies; the lower level's: transition), γ 0.99 / 0.97, and the higher
+# critic is squashed to (-∞, 0) unless the env maximises a return. Results tables name the settings of each row.
 # Override any value on the command line, e.g. `-params high.learning_rate:1e-3 batch_size:256`.
 
 Platforms-v1:
@@ -23,7 +27,7 @@ Platforms-v1:
     gradient_steps: 0.5
     learning_starts: 20000
     policy_kwargs: {net_arch: [32, 32]}
-  low_kwargs: {ent_coef: 0.00419, gamma: 0.99}
+  low_kwargs: {buffer_size: 5000000, ent_coef: 0.00419, gamma: 0.99}
   high_kwargs: {ent_coef: 1.117, gamma: 0.97}
 
 # Platforms on the original's Box2D physics (a twin of Platforms-v1 to compare the engines).
@@ -39,7 +43,7 @@ PlatformsBox2D-v1:  # the values of Platforms-v1
     gradient_steps: 0.5
     learning_starts: 20000
     policy_kwargs: {net_arch: [32, 32]}
-  low_kwargs: {ent_coef: 0.00419, gamma: 0.99}
+  low_kwargs: {buffer_size: 5000000, ent_coef: 0.00419, gamma: 0.99}
   high_kwargs: {ent_coef: 1.117, gamma: 0.97}
 
 # Platforms with the episode time in the observation (made for HAC+time); HiTS runs on it unchanged.
@@ -85,7 +89,7 @@ Tennis2D-v1:
     gradient_steps: 0.07
     learning_starts: 20000  # not tuned
     policy_kwargs: {net_arch: [64, 64, 64]}
-  low_kwargs: {ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
+  low_kwargs: {buffer_size: 20000000, ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
   high_kwargs: {ent_coef: auto, target_entropy: -9.7, gamma: 0.97}
 
 # Tennis2D on the original's Box2D physics (a twin of Tennis2D-v1 to compare the engines).
@@ -101,7 +105,7 @@ Tennis2DBox2D-v1:  # the values of Tennis2D-v1
     gradient_steps: 0.07
     learning_starts: 20000  # not tuned
     policy_kwargs: {net_arch: [64, 64, 64]}
-  low_kwargs: {ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
+  low_kwargs: {buffer_size: 20000000, ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
   high_kwargs: {ent_coef: auto, target_entropy: -9.7, gamma: 0.97}
 
 UR5Reacher-v1:
@@ -117,7 +121,8 @@ UR5Reacher-v1:
     learning_starts: 5000  # not tuned
     policy_kwargs: {net_arch: [64, 64, 64]}
   low_kwargs: {ent_coef: 5.3e-4, gamma: 0.99}
-  high_kwargs: {ent_coef: auto, target_entropy: -13.2, gamma: 0.97}
+  # The released configuration draws the higher level's hindsight goals from the whole episode.
+  high_kwargs: {ent_coef: auto, target_entropy: -13.2, gamma: 0.97, goal_selection_strategy: episode, hindsight_sampling: transition}
 
 PendulumHAC-v1:
   n_timesteps: !!float 1.5e5
@@ -140,23 +145,22 @@ AntFourRooms-v1:
   subgoal_budget: 22
   delta_t_min: 19.0
   delta_t_cost: 1.211
-  learner_kwargs:  # not tuned: SPEC §5 has no AntFourRooms row
-    learning_rate: 3.0e-4
-    tau: 0.005
+  learner_kwargs:
+    tau: 0.001086
     batch_size: 1024
-    gradient_steps: 0.1
-    learning_starts: 10000
+    gradient_steps: 0.07
+    learning_starts: 10000  # not tuned
     policy_kwargs: {net_arch: [64, 64, 64]}
-  low_kwargs: {ent_coef: auto, gamma: 0.99}  # entropy: not tuned
-  high_kwargs: {ent_coef: auto, gamma: 0.97}  # entropy: not tuned
+  low_kwargs: {buffer_size: 1200000, learning_rate: 9.289e-4, ent_coef: 0.002610, gamma: 0.99}
+  high_kwargs: {learning_rate: 2.733e-3, ent_coef: 1.1267, gamma: 0.97}
 
-# Return objective: the higher level is rewarded with the segment's env return ("summed" form) and its
+# Return objective: the higher level is rewarded with the segment's env return ("return" form) and its
 # hindsight goals are off (the task's goal never changes, and relabeled rewards assume -1 per step).
 BallInCup-v1:  # not tuned: SPEC §5 has no Ball-in-cup row
   n_timesteps: !!float 3e5
   policy: MultiInputPolicy
   subgoal_budget: 20
-  high_reward: summed
+  high_reward: return
   subgoal_cost: 1.0
   learner_kwargs:
     learning_rate: 3.0e-4

@@ -6,6 +6,7 @@
 Platforms-v1:
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
+  buffer_size: 5000000  # the whole run's transitions
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
   learning_rate: 3.75e-4
@@ -22,6 +23,7 @@ Platforms-v1:
 PlatformsBox2D-v1:  # the values of Platforms-v1
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
+  buffer_size: 5000000  # the whole run's transitions
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
   learning_rate: 3.75e-4
@@ -37,6 +39,7 @@ PlatformsBox2D-v1:  # the values of Platforms-v1
 PlatformsTime-v1:  # not tuned: the values of Platforms-v1
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
+  buffer_size: 5000000  # the whole run's transitions
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
   learning_rate: 3.75e-4
@@ -67,8 +70,9 @@ Drawbridge-v1:
 Tennis2D-v1:  # not tuned: SB3's SAC defaults with the HiTS network and schedule of Tennis2D
   n_timesteps: !!float 2e7
   policy: MultiInputPolicy
+  buffer_size: 20000000  # the whole run's transitions
   replay_buffer_class: HerReplayBuffer
-  replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
+  replay_buffer_kwargs: {n_sampled_goal: 1, goal_selection_strategy: future}  # the released k
   learning_rate: 3.0e-4
   tau: 0.005
   ent_coef: auto
@@ -83,8 +87,9 @@ Tennis2D-v1:  # not tuned: SB3's SAC defaults with the HiTS network and schedule
 Tennis2DBox2D-v1:  # the values of Tennis2D-v1
   n_timesteps: !!float 2e7
   policy: MultiInputPolicy
+  buffer_size: 20000000  # the whole run's transitions
   replay_buffer_class: HerReplayBuffer
-  replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
+  replay_buffer_kwargs: {n_sampled_goal: 1, goal_selection_strategy: future}  # the released k
   learning_rate: 3.0e-4
   tau: 0.005
   ent_coef: auto

@@ -54,7 +54,7 @@ def _sample_hierarchy(trial: optuna.Trial, n_actions: int, additional_args: dict
 
 def sample_hits_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
-    HiTS: both levels and w, the Δt cost of the higher level's reward (released form).
+    HiTS: both levels and w, the Δt cost of the higher level's reward ("goal" form).
 
     :param trial: the trial
     :param n_actions: the env's action size
