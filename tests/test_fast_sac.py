@@ -117,7 +117,7 @@ def test_hierarchy_defaults_reach_fast_sac_levels() -> None:
     assert (hits.low.gamma, hits.high.gamma) == (0.99, 0.97)
     assert hits.high.policy_kwargs["net_arch"] == [64, 64] and hits.high.learning_rate == 3e-4
     hac = HAC("MultiInputPolicy", gym.make("MomentumGate-v1"), subgoal_budget=10)
-    assert [level.gamma for level in hac.levels] == [0.98, 0.98]
+    assert [level.gamma for level in hac.levels] == [0.99, 0.97]  # below the top, at the top
 
 
 def test_hits_levels_are_fast_sac_and_reload(tmp_path) -> None:

@@ -217,3 +217,65 @@ def test_an_interruption_ends_every_level_below_the_top():
     transition = model._rollout.episodes[0][1].transitions[0]
     np.testing.assert_allclose(transition[2], [-0.1], atol=1e-6)  # relabeled to the reached x
     assert model._rollout.episodes[0][1].penalties == []
+
+
+def test_models_saved_by_earlier_versions_keep_the_defaults_they_were_trained_with():
+    import pathlib
+
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    results = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "Drawbridge-v1"
+    hac = HAC.load(results / "checkpoints" / "hac_seed0" / "model.zip", env=gym.make("Drawbridge-v1"))
+    assert hac.defaults_version == 1
+    assert [learner.gamma for learner in hac.levels] == [0.98, 0.98]
+    assert [learner.replay_buffer.future_offset for learner in hac.levels] == [0, 0]
+    assert not any(learner.replay_buffer.stored_copies for learner in hac.levels)
+    assert hac._testing_penalty(1) == -200.0  # minus the child's H = 1000 / 5, as it trained
+    hits = HiTS.load(results / "checkpoints" / "hits_seed0" / "model.zip", env=gym.make("Drawbridge-v1"))
+    assert hits.defaults_version == 1 and not hits.high.replay_buffer.stored_copies
+    assert hits.deterministic_testing is True and hits.high_reward == "goal"
+    # A model saved now carries the version and rebuilds with today's defaults.
+    model = make_static_hac()
+    assert model.defaults_version == 2
+
+
+def test_critics_are_unsquashed_where_rewards_can_be_positive(tmp_path):
+    pytest.importorskip("dm_control")
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+    from sb3_hits import HiTS
+
+    small = dict(buffer_size=1000, batch_size=8, policy_kwargs=dict(net_arch=[8]))
+    hac = HAC("MultiInputPolicy", gym.make("BallInCup-v1"), top_reward="return", subgoal_budget=20, learner_kwargs=small)
+    assert isinstance(hac.level_0.critic.q_networks[0][-1], nn.LogSigmoid)
+    assert not isinstance(hac.level_1.critic.q_networks[0][-1], nn.LogSigmoid)
+    hits = HiTS(
+        "MultiInputPolicy",
+        gym.make("BallInCup-v1"),
+        high_reward="return",
+        high_kwargs=dict(n_sampled_goal=0),
+        learner_kwargs=small,
+    )
+    assert not isinstance(hits.high.critic.q_networks[0][-1], nn.LogSigmoid)
+    assert not hits.squashes_high_critic
+    with pytest.raises(ValueError, match="squash_high_critic=True keeps the higher level's Q-values below 0"):
+        HiTS(
+            "MultiInputPolicy",
+            gym.make("BallInCup-v1"),
+            high_reward="return",
+            squash_high_critic=True,
+            high_kwargs=dict(n_sampled_goal=0),
+            learner_kwargs=small,
+        )
+    # Goal-reaching envs keep the squash by default.
+    assert isinstance(make_static_hac().level_1.critic.q_networks[0][-1], nn.LogSigmoid)
+
+
+def test_earlier_reward_form_names_are_accepted_with_a_deprecation_warning():
+    with pytest.warns(DeprecationWarning, match="top_reward='summed' is deprecated: use top_reward='return'"):
+        model = make_static_hac(top_reward="summed")
+    assert model.top_reward == "return"

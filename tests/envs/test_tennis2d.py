@@ -326,6 +326,8 @@ def test_bounce_flags_and_ball_leaving_the_field() -> None:
         if o[12]:
             second_bounce_steps.append(step)
             assert previous_bounces < 2 <= info["n_bounces"]
+        # The env asks hierarchies to end their current subgoal exactly at the second bounce.
+        assert info["interrupt_subgoal"] == bool(o[12])
         previous_bounces = info["n_bounces"]
         assert not terminated and reward == -1.0  # failures do not end the episode
         if info["ball_out"]:
