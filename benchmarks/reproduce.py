@@ -13,7 +13,7 @@ again with the same arguments, a run continues where its last checkpoint stopped
 is lost). Models and RNG states are committed under ``benchmarks/results/<env>/checkpoints/``; replay buffers stay
 in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers (a
 hierarchy's trained levels refill them for their ``learning_starts`` steps before they train again) and says so
-in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``sb3_hits/hyperparams/``
+in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``rl_zoo_hyperparams/``
 (``--hyperparams`` to choose another file). New runs train every level with :class:`~sb3_hits.FastSAC`
 (``--learner SAC`` for SB3's own; ``--tag`` names such a variant ``<algo>-<tag>_seed<k>``); ``--set KEY=VALUE``
 overrides one hyperparameter of the file (dotted keys reach nested ones: ``--set learner_kwargs.batch_size=256``)
@@ -45,6 +45,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from sb3_hits.cli import HYPERPARAMS_DIR
+
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
@@ -55,7 +57,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 # Models and RNG states (small) are committed beside the results, so that a later run on a fresh clone can
 # resume; replay buffers (hundreds of MB at the paper's sizes) stay on this machine only.
 CHECKPOINTS = ROOT / "benchmarks" / "checkpoints"
-HYPERPARAMS = ROOT / "sb3_hits" / "hyperparams"
+HYPERPARAMS = HYPERPARAMS_DIR
 # Envs whose objective is the return (the paper's Drawbridge and Ball in cup); the others report success.
 RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
 CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
@@ -106,7 +108,7 @@ def load_settings(algo: str, env_id: str, path: pathlib.Path | None = None) -> d
 
     :param algo: ``hits``, ``hac``, ``hac_time`` or ``sac``
     :param env_id: registered env id
-    :param path: yml file (default ``sb3_hits/hyperparams/<algo>.yml``; HAC+time reads ``hac.yml``)
+    :param path: yml file (default ``rl_zoo_hyperparams/<algo>.yml``; HAC+time reads ``hac.yml``)
     :return: constructor keyword arguments (``policy`` and ``n_timesteps`` removed)
     """
     import yaml

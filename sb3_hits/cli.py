@@ -7,7 +7,7 @@
     sb3-hits plot  --env MomentumGate-v1 --algo hits sac -o curves.png
 
 Runs live in rl-zoo's folders (``<log folder>/<algo>/<env>_<n>/``); hyperparameters come from
-``sb3_hits/hyperparams/<algo>.yml`` (installed with the package) unless ``--conf-file`` says otherwise.
+``rl_zoo_hyperparams/<algo>.yml`` (installed with the package) unless ``--conf-file`` says otherwise.
 """
 
 from __future__ import annotations
@@ -19,7 +19,21 @@ from collections.abc import Sequence
 from typing import Any
 
 ALGO_NAMES = ("hits", "hac", "sac")
-HYPERPARAMS_DIR = pathlib.Path(__file__).resolve().parent / "hyperparams"  # installed with the package
+
+
+def find_hyperparams_dir() -> pathlib.Path:
+    """
+    The folder of the default rl-zoo hyperparameter files: ``rl_zoo_hyperparams/`` at the top of a source checkout,
+    installed as ``sb3_hits/rl_zoo_hyperparams/`` by a wheel (``package-dir`` in pyproject.toml).
+
+    :return: the folder (the checkout's when neither exists, so that the error names the expected place)
+    """
+    package_dir = pathlib.Path(__file__).resolve().parent
+    installed = package_dir / "rl_zoo_hyperparams"
+    return installed if installed.is_dir() else package_dir.parent / "rl_zoo_hyperparams"
+
+
+HYPERPARAMS_DIR = find_hyperparams_dir()
 
 
 class CliError(Exception):
@@ -63,7 +77,7 @@ def _common(parser: argparse.ArgumentParser, conf: bool = True) -> None:
     parser.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info, 2: debug")
     if conf:
         parser.add_argument(
-            "-conf", "--conf-file", default=None, help="hyperparameter yaml (default: sb3_hits/hyperparams/<algo>.yml)"
+            "-conf", "--conf-file", default=None, help="hyperparameter yaml (default: rl_zoo_hyperparams/<algo>.yml)"
         )
         parser.add_argument(
             "-params",
@@ -174,7 +188,7 @@ def _prepare(args: argparse.Namespace) -> None:
 def _conf_file(args: argparse.Namespace) -> str:
     path = pathlib.Path(args.conf_file) if args.conf_file else HYPERPARAMS_DIR / f"{args.algo}.yml"
     if not path.is_file():
-        hint = "" if args.conf_file else " (the default of a source checkout): pass --conf-file"
+        hint = "" if args.conf_file else " (the default, from rl_zoo_hyperparams/): reinstall or pass --conf-file"
         raise CliError(f"Hyperparameter file {path} not found{hint}.")
     return str(path)
 

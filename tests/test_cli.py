@@ -122,7 +122,7 @@ def test_tune_reports_the_best_parameters(tmp_path: pathlib.Path, capsys: pytest
 def test_rl_zoo_scripts_with_the_algorithms_registered(tmp_path: pathlib.Path) -> None:
     environment = {**os.environ, "PYTHONPATH": str(ROOT)}
     train = [sys.executable, "-m", "sb3_hits.zoo", "train", "--algo", "hits", *ENV, "--gym-packages", "sb3_hits_envs"]
-    train += ["--conf-file", str(ROOT / "sb3_hits" / "hyperparams" / "hits.yml"), "-n", "300", "--eval-freq", "150"]
+    train += ["--conf-file", str(ROOT / "rl_zoo_hyperparams" / "hits.yml"), "-n", "300", "--eval-freq", "150"]
     train += ["--eval-episodes", "1", "-f", str(tmp_path / "logs"), *FAST]
     result = subprocess.run(train, cwd=tmp_path, env=environment, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stderr
@@ -187,10 +187,9 @@ def test_python_m_sb3_hits_is_the_same_command() -> None:
     assert "{train,enjoy,tune,plot}" in result.stdout
 
 
-def test_default_hyperparameter_files_live_inside_the_package() -> None:
-    # Inside sb3_hits/ (package data in pyproject.toml), so a wheel install finds them without the repository.
-    import sb3_hits
+def test_default_hyperparameter_files_are_the_checkout_top_level_folder() -> None:
+    # A source checkout reads rl_zoo_hyperparams/ at the top; tests/test_packaging.py checks the wheel's copy.
     from sb3_hits.cli import HYPERPARAMS_DIR
 
-    assert HYPERPARAMS_DIR.parent == pathlib.Path(sb3_hits.__file__).resolve().parent
+    assert HYPERPARAMS_DIR == ROOT / "rl_zoo_hyperparams"
     assert sorted(path.name for path in HYPERPARAMS_DIR.glob("*.yml")) == ["hac.yml", "hits.yml", "sac.yml"]

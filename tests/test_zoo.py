@@ -16,6 +16,7 @@ optuna = pytest.importorskip("optuna")
 
 import sb3_hits_envs  # noqa: E402
 from sb3_hits import HAC, HiTS  # noqa: E402
+from sb3_hits.cli import HYPERPARAMS_DIR  # noqa: E402
 from sb3_hits.common import DEFAULT_LEVEL_KWARGS  # noqa: E402
 from sb3_hits.zoo import HierarchyExperimentManager, ZooError, prepare_hyperparams  # noqa: E402
 from sb3_hits.zoo.evaluation import default_metric, evaluate_model, failure_return  # noqa: E402
@@ -24,7 +25,7 @@ from sb3_hits.zoo.samplers import convert_level_params, sample_hac_params, sampl
 from sb3_hits.zoo.storage import open_storage  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-HYPERPARAMS = ROOT / "sb3_hits" / "hyperparams"
+HYPERPARAMS = HYPERPARAMS_DIR
 ALGOS = ("hits", "hac", "sac")
 
 

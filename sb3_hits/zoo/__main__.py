@@ -2,7 +2,7 @@
 rl-zoo's own scripts with HiTS and HAC registered:
 
     python -m sb3_hits.zoo train --algo hits --env Drawbridge-v1 --gym-packages sb3_hits_envs \\
-        --conf-file sb3_hits/hyperparams/hits.yml [any other rl_zoo3.train argument]
+        --conf-file rl_zoo_hyperparams/hits.yml [any other rl_zoo3.train argument]
     python -m sb3_hits.zoo enjoy --algo hits --env Drawbridge-v1 --gym-packages sb3_hits_envs -f logs
 
 Everything after the script name is handed to ``rl_zoo3.train`` / ``rl_zoo3.enjoy`` unchanged. ``train`` runs
