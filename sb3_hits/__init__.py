@@ -5,6 +5,7 @@ from sb3_hits.fast_sac import ConcatExtractor, FastSAC
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 from sb3_hits.policies import LogSigmoidCriticMixin, negative_critic_policy
+from sb3_hits.registration import load_env_plugins
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd, TimedGoalWrapper
 
@@ -19,6 +20,11 @@ __all__ = [
     "LogSigmoidCriticMixin",
     "SubgoalSpec",
     "TimedGoalWrapper",
+    "load_env_plugins",
     "negative_critic_policy",
 ]
 __version__ = "0.1.0"
+
+# Gymnasium 1.x no longer runs the `gymnasium.envs` entry points: run them (this package's envs and any other
+# package's) so that env ids resolve without an import. Last, so that a plugin importing sb3_hits finds it whole.
+load_env_plugins()

@@ -1,6 +1,8 @@
-"""The paper's environments as goal-based Gymnasium envs, registered on import.
+"""The paper's environments as goal-based Gymnasium envs.
 
-``import sb3_hits_envs`` (or ``gym.make("sb3_hits_envs:Platforms-v1")``) registers:
+Installed, they are registered through the ``gymnasium.envs`` entry point ``__root__ = sb3_hits_envs:register_envs``,
+which ``import sb3_hits`` loads; ``import sb3_hits_envs`` (or ``gym.make("sb3_hits_envs:Platforms-v1")``) registers
+them too:
 
 =====================  =====================================================  ====
 id                     entry point                                            T
@@ -28,7 +30,7 @@ from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from sb3_hits_envs.base import SubgoalRenderMixin
 
-__all__ = ["ENV_IDS", "SubgoalRenderMixin"]
+__all__ = ["ENV_IDS", "SubgoalRenderMixin", "register_envs"]
 
 _ENVS = {
     "Platforms-v1": ("platforms:PlatformsEnv", 500),
@@ -47,12 +49,18 @@ _ENVS = {
 ENV_IDS = tuple(_ENVS)
 _EPISODE_END = WrapperSpec("HierarchyEpisodeEnd", "sb3_hits.wrappers:HierarchyEpisodeEnd", {})
 
-for _env_id, (_entry_point, _max_episode_steps) in _ENVS.items():
-    if _env_id not in registry:
-        register(
-            id=_env_id,
-            entry_point=f"sb3_hits_envs.{_entry_point}",
-            max_episode_steps=_max_episode_steps,
-            # Lets HiTS and HAC end an episode at the subgoal budget as a truncation Monitor and VecNormalize see.
-            additional_wrappers=(_EPISODE_END,),
-        )
+
+def register_envs() -> None:
+    """Register every env of the package that is not registered yet (the ``gymnasium.envs`` entry point)."""
+    for env_id, (entry_point, max_episode_steps) in _ENVS.items():
+        if env_id not in registry:
+            register(
+                id=env_id,
+                entry_point=f"sb3_hits_envs.{entry_point}",
+                max_episode_steps=max_episode_steps,
+                # Lets HiTS and HAC end an episode at the subgoal budget as a truncation Monitor and VecNormalize see.
+                additional_wrappers=(_EPISODE_END,),
+            )
+
+
+register_envs()

@@ -121,14 +121,15 @@ def test_tune_reports_the_best_parameters(tmp_path: pathlib.Path, capsys: pytest
 
 def test_rl_zoo_scripts_with_the_algorithms_registered(tmp_path: pathlib.Path) -> None:
     environment = {**os.environ, "PYTHONPATH": str(ROOT)}
-    train = [sys.executable, "-m", "sb3_hits.zoo", "train", "--algo", "hits", *ENV, "--gym-packages", "sb3_hits_envs"]
+    # No --gym-packages: the installed project's gymnasium.envs entry point registers the env.
+    train = [sys.executable, "-m", "sb3_hits.zoo", "train", "--algo", "hits", *ENV]
     train += ["--conf-file", str(ROOT / "rl_zoo_hyperparams" / "hits.yml"), "-n", "300", "--eval-freq", "150"]
     train += ["--eval-episodes", "1", "-f", str(tmp_path / "logs"), *FAST]
     result = subprocess.run(train, cwd=tmp_path, env=environment, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "logs" / "hits" / "MomentumGate-v1_1" / "MomentumGate-v1.zip").is_file()
     assert "Eval num_timesteps=300" in result.stdout
-    enjoy = [sys.executable, "-m", "sb3_hits.zoo", "enjoy", "--algo", "hits", *ENV, "--gym-packages", "sb3_hits_envs"]
+    enjoy = [sys.executable, "-m", "sb3_hits.zoo", "enjoy", "--algo", "hits", *ENV]
     enjoy += ["-f", str(tmp_path / "logs"), "--no-render", "-n", "150"]
     result = subprocess.run(enjoy, cwd=tmp_path, env=environment, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stderr
