@@ -1,8 +1,8 @@
 """
 Platforms on pymunk (Platforms-v1) against the original's Box2D physics (PlatformsBox2D-v1): how forgiving is each?
 
-The scripted controller of ``sb3_hits_envs.platforms`` solves both. This script measures, per engine, over a grid of
-launch phases (the controller's one timing choice) and with Gaussian noise added to its actions:
+The scripted controller of ``sb3_hits_envs.platforms.scripted`` solves both. This script measures, per engine, over a
+grid of launch phases (the controller's one timing choice) and with Gaussian noise added to its actions:
 
 * the share of episodes that reach the goal and the mean steps to the goal;
 * the share that get the ball onto platform1 (the transfer the learned lower levels miss on Platforms-v1);
@@ -42,8 +42,9 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from sb3_hits_envs.platforms import BALL_RADIUS, PLATFORM_SIZE, PlatformsEnv, ScriptedController
-from sb3_hits_envs.platforms_box2d import PlatformsBox2DEnv
+from sb3_hits_envs.platforms.platforms import BALL_RADIUS, PLATFORM_SIZE, PlatformsEnv
+from sb3_hits_envs.platforms.platforms_box2d import PlatformsBox2DEnv
+from sb3_hits_envs.platforms.scripted import ScriptedController
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 

@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from sb3_hits_envs.platforms import DT
+from sb3_hits_envs.platforms.platforms import DT
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 

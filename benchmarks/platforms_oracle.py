@@ -3,8 +3,8 @@ Give a trained HiTS lower level on Platforms-v1 the timed subgoals of a known so
 
 Whether a hierarchy that fails Platforms fails at the lower level (it cannot carry out the manoeuvres) or at the
 higher level (it does not ask for them) shows when the higher level is replaced by an oracle: the scripted
-controller of ``sb3_hits_envs.platforms`` solves the task, and its trajectory, cut at the end of each of its stages
-(and wherever a stage is longer than ``--max-gap`` steps), gives timed subgoals ``(position, velocity, Δt)``. The
+controller of ``sb3_hits_envs.platforms.scripted`` solves the task, and its trajectory, cut at the end of each of its
+stages (and wherever a stage is longer than ``--max-gap`` steps), gives timed subgoals ``(position, velocity, Δt)``. The
 trained lower level then runs on its own, deterministic, one subgoal after the other. If it has not reached the goal
 when the script has, it gets the last subgoal once more with Δt_max. Script and lower level run in the env the run
 was trained with (its ``--env-kwarg``, in the run's JSON).
@@ -63,7 +63,7 @@ def scripted_reference(seed: int, env_kwargs: dict[str, Any] | None = None) -> R
     """
     import gymnasium as gym
 
-    from sb3_hits_envs.platforms import ScriptedController
+    from sb3_hits_envs.platforms.scripted import ScriptedController
 
     env = gym.make("Platforms-v1", **(env_kwargs or {}))
     observation, _ = env.reset(seed=seed)

@@ -29,7 +29,7 @@ FRAME_DIR = Path(__file__).resolve().parent.parent / "docs" / "frames"
 
 def platforms_frame(env: Any) -> np.ndarray:
     """The ball waits on the raised elevator; the timed subgoal asks it to be on the lowered platform1 soon."""
-    from sb3_hits_envs.platforms import platform0_y
+    from sb3_hits_envs.platforms.platforms import platform0_y
 
     env._step_count = 200
     env._trigger_step = 110  # fired 90 steps ago: platform1 is near its lowest point

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from sb3_hits_envs.tennis2d import Tennis2DEnv
-from sb3_hits_envs.tennis2d_box2d import Tennis2DBox2DEnv
+from sb3_hits_envs.tennis2d.tennis2d_box2d import Tennis2DBox2DEnv
 
 ARRIVAL_X = 1.3  # m: just in front of the robot's base at x = 1
 FAST_SPIN = 20.0  # rad/s: a carried-over rolling spin, well above the gun's N(0, 5)

@@ -4,21 +4,21 @@ Installed, they are registered through the ``gymnasium.envs`` entry point ``__ro
 which ``import sb3_hits`` loads; ``import sb3_hits_envs`` (or ``gym.make("sb3_hits_envs:Platforms-v1")``) registers
 them too:
 
-=====================  =====================================================  ====
-id                     entry point                                            T
-=====================  =====================================================  ====
-``Platforms-v1``       ``sb3_hits_envs.platforms:PlatformsEnv``               500
-``PlatformsTime-v1``   ``sb3_hits_envs.platforms:PlatformsTimeEnv``           500
-``PlatformsBox2D-v1``  ``sb3_hits_envs.platforms_box2d:PlatformsBox2DEnv``    500
-``Drawbridge-v1``      ``sb3_hits_envs.drawbridge:DrawbridgeEnv``             1000
-``Tennis2D-v1``        ``sb3_hits_envs.tennis2d:Tennis2DEnv``                 500
-``Tennis2DBox2D-v1``   ``sb3_hits_envs.tennis2d_box2d:Tennis2DBox2DEnv``      500
-``UR5Reacher-v1``      ``sb3_hits_envs.ur5:UR5ReacherEnv``                    600
-``PendulumHAC-v1``     ``sb3_hits_envs.pendulum:PendulumHACEnv``              1000
-``AntFourRooms-v1``    ``sb3_hits_envs.ant_four_rooms:AntFourRoomsEnv``       700
-``BallInCup-v1``       ``sb3_hits_envs.ball_in_cup:BallInCupEnv``             1000
-``MomentumGate-v1``    ``sb3_hits_envs.momentum_gate:MomentumGateEnv``        100
-=====================  =====================================================  ====
+=====================  =============================================================  ====
+id                     entry point                                                    T
+=====================  =============================================================  ====
+``Platforms-v1``       ``sb3_hits_envs.platforms.platforms:PlatformsEnv``             500
+``PlatformsTime-v1``   ``sb3_hits_envs.platforms.platforms:PlatformsTimeEnv``         500
+``PlatformsBox2D-v1``  ``sb3_hits_envs.platforms.platforms_box2d:PlatformsBox2DEnv``  500
+``Drawbridge-v1``      ``sb3_hits_envs.drawbridge.drawbridge:DrawbridgeEnv``          1000
+``Tennis2D-v1``        ``sb3_hits_envs.tennis2d.tennis2d:Tennis2DEnv``                500
+``Tennis2DBox2D-v1``   ``sb3_hits_envs.tennis2d.tennis2d_box2d:Tennis2DBox2DEnv``     500
+``UR5Reacher-v1``      ``sb3_hits_envs.mujoco.ur5:UR5ReacherEnv``                     600
+``PendulumHAC-v1``     ``sb3_hits_envs.mujoco.pendulum:PendulumHACEnv``               1000
+``AntFourRooms-v1``    ``sb3_hits_envs.mujoco.ant_four_rooms:AntFourRoomsEnv``        700
+``BallInCup-v1``       ``sb3_hits_envs.mujoco.ball_in_cup:BallInCupEnv``              1000
+``MomentumGate-v1``    ``sb3_hits_envs.momentum_gate.momentum_gate:MomentumGateEnv``  100
+=====================  =============================================================  ====
 
 ``MomentumGate-v1`` is not from the paper: a one-dimensional timing task (wait, then accelerate through a gate
 while it is open) on which HiTS learns in minutes, used by the quick start and the learning tests.
@@ -28,22 +28,22 @@ stepped as the original did) beside the pymunk ``Platforms-v1`` and ``Tennis2D-v
 
 from gymnasium.envs.registration import WrapperSpec, register, registry
 
-from sb3_hits_envs.base import SubgoalRenderMixin
+from sb3_hits_envs.core import SubgoalRenderMixin, SubgoalSpec
 
-__all__ = ["ENV_IDS", "SubgoalRenderMixin", "register_envs"]
+__all__ = ["ENV_IDS", "SubgoalRenderMixin", "SubgoalSpec", "register_envs"]
 
 _ENVS = {
-    "Platforms-v1": ("platforms:PlatformsEnv", 500),
-    "PlatformsTime-v1": ("platforms:PlatformsTimeEnv", 500),
-    "PlatformsBox2D-v1": ("platforms_box2d:PlatformsBox2DEnv", 500),
-    "Drawbridge-v1": ("drawbridge:DrawbridgeEnv", 1000),
-    "Tennis2D-v1": ("tennis2d:Tennis2DEnv", 500),
-    "Tennis2DBox2D-v1": ("tennis2d_box2d:Tennis2DBox2DEnv", 500),
-    "UR5Reacher-v1": ("ur5:UR5ReacherEnv", 600),
-    "PendulumHAC-v1": ("pendulum:PendulumHACEnv", 1000),
-    "AntFourRooms-v1": ("ant_four_rooms:AntFourRoomsEnv", 700),
-    "BallInCup-v1": ("ball_in_cup:BallInCupEnv", 1000),
-    "MomentumGate-v1": ("momentum_gate:MomentumGateEnv", 100),
+    "Platforms-v1": ("platforms.platforms:PlatformsEnv", 500),
+    "PlatformsTime-v1": ("platforms.platforms:PlatformsTimeEnv", 500),
+    "PlatformsBox2D-v1": ("platforms.platforms_box2d:PlatformsBox2DEnv", 500),
+    "Drawbridge-v1": ("drawbridge.drawbridge:DrawbridgeEnv", 1000),
+    "Tennis2D-v1": ("tennis2d.tennis2d:Tennis2DEnv", 500),
+    "Tennis2DBox2D-v1": ("tennis2d.tennis2d_box2d:Tennis2DBox2DEnv", 500),
+    "UR5Reacher-v1": ("mujoco.ur5:UR5ReacherEnv", 600),
+    "PendulumHAC-v1": ("mujoco.pendulum:PendulumHACEnv", 1000),
+    "AntFourRooms-v1": ("mujoco.ant_four_rooms:AntFourRoomsEnv", 700),
+    "BallInCup-v1": ("mujoco.ball_in_cup:BallInCupEnv", 1000),
+    "MomentumGate-v1": ("momentum_gate.momentum_gate:MomentumGateEnv", 100),
 }
 
 ENV_IDS = tuple(_ENVS)

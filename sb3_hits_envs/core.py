@@ -1,4 +1,10 @@
-"""Subgoal specification: which part of the state a higher level may ask a lower level to control."""
+"""
+What the environments share, on NumPy and Gymnasium alone (no torch, no Stable-Baselines3), so that importing an env
+is light: the subgoal specification (which part of the state a higher level may ask a lower level to control), the
+check of a goal-based observation space, and the hook through which algorithms show their subgoal.
+
+``sb3_hits.subgoals`` re-exports :class:`SubgoalSpec` (``from sb3_hits import SubgoalSpec``).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,8 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+
+__all__ = ["AchievedSubgoalFn", "SubgoalRenderMixin", "SubgoalSpec", "check_goal_observation_space"]
 
 AchievedSubgoalFn = Callable[[np.ndarray], np.ndarray]
 
@@ -215,3 +223,37 @@ def check_goal_observation_space(observation_space: spaces.Space) -> None:
         sub_space = observation_space[key]
         if not isinstance(sub_space, spaces.Box) or len(sub_space.shape) != 1:
             raise ValueError(f"observation_space['{key}'] must be a 1-D Box, got {sub_space!r}.")
+
+
+class SubgoalRenderMixin:
+    """
+    Lets an algorithm tell the environment which (timed) subgoal the lower level pursues, so that
+    ``render()`` can draw it.
+
+    The hierarchical algorithms call ``env.unwrapped.show_subgoal(subgoal, delta_t)`` whenever a new subgoal
+    is emitted and the env renders. ``delta_t`` is the time until the subgoal is due (``None`` for a subgoal
+    without time, as in HAC); the env counts it down by one per ``step``.
+    """
+
+    _shown_subgoal: np.ndarray | None = None
+    _shown_subgoal_time_left: float | None = None
+
+    def show_subgoal(self, subgoal: np.ndarray | None, delta_t: float | None = None) -> None:
+        """
+        Set the subgoal that ``render()`` draws.
+
+        :param subgoal: a point of the env's subgoal space, or ``None`` to draw nothing
+        :param delta_t: env steps until the subgoal is due, or ``None`` for an untimed subgoal
+        """
+        self._shown_subgoal = None if subgoal is None else np.asarray(subgoal, dtype=np.float64).copy()
+        self._shown_subgoal_time_left = None if delta_t is None else float(delta_t)
+
+    def _tick_shown_subgoal(self) -> None:
+        """Count the shown subgoal's time down by one env step (call once per ``step``)."""
+        if self._shown_subgoal_time_left is not None:
+            self._shown_subgoal_time_left -= 1.0
+
+    def _clear_shown_subgoal(self) -> None:
+        """Forget the shown subgoal (call in ``reset``)."""
+        self._shown_subgoal = None
+        self._shown_subgoal_time_left = None

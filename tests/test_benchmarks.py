@@ -686,7 +686,7 @@ def _write_stand_in_original(root: pathlib.Path, force_scale: float, tolerance: 
             f"""
             import gym  # the stand-in installed by _gym_for_original
             import numpy as np
-            from sb3_hits_envs.platforms_box2d import PlatformsBox2DEnv
+            from sb3_hits_envs.platforms.platforms_box2d import PlatformsBox2DEnv
 
             assert hasattr(gym, "GoalEnv") and hasattr(gym.spaces, "Box")
 

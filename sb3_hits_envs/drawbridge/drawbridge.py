@@ -14,8 +14,7 @@ from typing import Any
 import numpy as np
 from gymnasium import Env, spaces
 
-from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits_envs.base import SubgoalRenderMixin
+from sb3_hits_envs.core import SubgoalRenderMixin, SubgoalSpec
 
 __all__ = ["DrawbridgeEnv"]
 

@@ -8,8 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits_envs.base import SubgoalRenderMixin
+from sb3_hits_envs.core import SubgoalRenderMixin, SubgoalSpec
 
 
 class MomentumGateEnv(SubgoalRenderMixin, gym.Env):

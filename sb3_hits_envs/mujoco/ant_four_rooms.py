@@ -8,7 +8,7 @@ Gymnasium's ``Ant-v5`` provides the robot. The differences to SPEC's ant are lis
 from __future__ import annotations
 
 # Imported first: it picks MuJoCo's headless OpenGL backend before gymnasium-robotics imports mujoco.
-from sb3_hits_envs import _mujoco  # isort: skip
+from sb3_hits_envs.mujoco import mujoco_env  # isort: skip
 
 import os
 import sys
@@ -24,7 +24,7 @@ from gymnasium_robotics.core import GoalEnv
 from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv
 from gymnasium_robotics.envs.maze.maze_v4 import MazeEnv
 
-from sb3_hits.subgoals import SubgoalSpec
+from sb3_hits_envs.core import SubgoalSpec
 
 # ---------------------------------------------------------------------------------------------------- geometry
 CELL = 0.5
@@ -161,7 +161,7 @@ def _finish_model_xml(xml_path: str, maze_map: list[list[int]], width: int, heig
         if site.get("name") == "target":
             site.set("type", "ellipsoid")
             site.set("size", " ".join(str(value) for value in GOAL_THRESHOLDS))
-            site.set("rgba", " ".join(str(value) for value in _mujoco.GHOST_GOAL_RGBA))
+            site.set("rgba", " ".join(str(value) for value in mujoco_env.GHOST_GOAL_RGBA))
     # Calmer look than Gymnasium's ant scene (black/white reflective floor, strong light); no shadows, which
     # cost most of a frame with software OpenGL.
     for texture in root.iter("texture"):
@@ -199,7 +199,7 @@ def ant_achieved_subgoal(observation: np.ndarray) -> np.ndarray:
     return np.concatenate([observation[..., 0:2], z, speeds], axis=-1).astype(np.float32)
 
 
-class AntFourRoomsEnv(_mujoco.MujocoRenderMixin, AntMazeEnv):
+class AntFourRoomsEnv(mujoco_env.MujocoRenderMixin, AntMazeEnv):
     """
     A quadruped ant in four rooms (x, y in [-8, 8]) connected by one doorway between each pair of adjacent
     rooms. The goal lies in one room, the ant starts in another one. Each action is held for 15 RK4 steps of
@@ -395,9 +395,9 @@ class AntFourRoomsEnv(_mujoco.MujocoRenderMixin, AntMazeEnv):
             return
         position = self._shown_subgoal[:3].astype(np.float64)
         self._add_geom(
-            scene, mujoco.mjtGeom.mjGEOM_ELLIPSOID, SUBGOAL_THRESHOLDS[:3], position, _mujoco.GHOST_SUBGOAL_RGBA
+            scene, mujoco.mjtGeom.mjGEOM_ELLIPSOID, SUBGOAL_THRESHOLDS[:3], position, mujoco_env.GHOST_SUBGOAL_RGBA
         )
         velocity = np.array([self._shown_subgoal[3], self._shown_subgoal[4], 0.0])
-        arrow_rgba = _mujoco.GHOST_SUBGOAL_RGBA.copy()
+        arrow_rgba = mujoco_env.GHOST_SUBGOAL_RGBA.copy()
         arrow_rgba[3] = 0.9
         self._add_arrow(scene, position, position + velocity, arrow_rgba, width=0.08)

@@ -6,7 +6,7 @@ objective. Swing the ball on its string up into the cup and keep it there.
 from __future__ import annotations
 
 # Imported first: it picks MuJoCo's headless OpenGL backend before dm_control imports mujoco.
-from sb3_hits_envs import _mujoco  # isort: skip
+from sb3_hits_envs.mujoco import mujoco_env  # isort: skip
 
 from collections.abc import Sequence
 from typing import Any
@@ -17,7 +17,7 @@ import numpy as np
 from dm_control import suite
 from gymnasium import spaces
 
-from sb3_hits.subgoals import SubgoalSpec
+from sb3_hits_envs.core import SubgoalSpec
 
 CUP_INDICES = (0, 1, 4, 5)
 """Entries of the observation that describe the cup: x, z, vx, vz (the lower level sees only these)."""
@@ -29,7 +29,7 @@ GHOST_RGBA = np.array([0.3, 0.8, 1.0, 0.4], dtype=np.float32)
 """The subgoal's ghost cup is light blue: dm_control's cup is already orange."""
 
 
-class BallInCupEnv(_mujoco.MujocoRenderMixin, gym.Env):
+class BallInCupEnv(mujoco_env.MujocoRenderMixin, gym.Env):
     """
     dm_control's ball-in-cup "catch" task: a cup on a planar mount actuated in x and z (motors gear 5, springs
     and dampers on the slide joints), a ball tied to the cup by a 0.3 m string. Each action is held for

@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 from gymnasium import logger
 
-from sb3_hits_envs.base import SubgoalRenderMixin
+from sb3_hits_envs.core import SubgoalRenderMixin
 
 ASSETS_DIR = Path(__file__).resolve().parent / "assets"
 
@@ -287,7 +287,7 @@ class MujocoGoalEnv(MujocoRenderMixin, gym.Env):
 
     Subclasses define the spaces, ``reset``/``step`` and which ghosts ``_add_scene_extras`` draws.
 
-    :param model_file: file name of the MJCF model in ``sb3_hits_envs/assets``
+    :param model_file: file name of the MJCF model in ``sb3_hits_envs/mujoco/assets``
     :param frame_skip: physics steps per env step (each action is held that long)
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     :param width: width of rendered frames in pixels

@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits_envs._mujoco import GHOST_GOAL_RGBA, GHOST_SUBGOAL_RGBA, MujocoGoalEnv, wrap_angle
+from sb3_hits_envs.core import SubgoalSpec
+from sb3_hits_envs.mujoco.mujoco_env import GHOST_GOAL_RGBA, GHOST_SUBGOAL_RGBA, MujocoGoalEnv, wrap_angle
 
 MAX_SPEED = 15.0
 """Angular velocities are clipped to ±MAX_SPEED in goals and subgoals."""

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 
 from sb3_hits_envs._box2d import import_box2d
-from sb3_hits_envs.platforms import (
+from sb3_hits_envs.platforms.platforms import (
     ANGULAR_VELOCITY_SCALE,
     BALL_DENSITY,
     BALL_ELASTICITY,

@@ -10,8 +10,7 @@ import numpy as np
 import pymunk
 from gymnasium import spaces
 
-from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits_envs.base import SubgoalRenderMixin
+from sb3_hits_envs.core import SubgoalRenderMixin, SubgoalSpec
 
 
 def second_bounce_goals(achieved_goal: np.ndarray) -> np.ndarray:

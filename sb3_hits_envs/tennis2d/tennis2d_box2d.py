@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from sb3_hits_envs._box2d import import_box2d
-from sb3_hits_envs.tennis2d import Tennis2DEnv
+from sb3_hits_envs.tennis2d.tennis2d import Tennis2DEnv
 
 __all__ = ["Tennis2DBox2DEnv"]
 

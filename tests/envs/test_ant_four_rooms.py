@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
-import sb3_hits_envs._mujoco  # isort: skip
+import sb3_hits_envs.mujoco.mujoco_env  # isort: skip
 
 pytest.importorskip("gymnasium_robotics")
 
-from sb3_hits_envs.ant_four_rooms import (  # isort: skip
+from sb3_hits_envs.mujoco.ant_four_rooms import (  # isort: skip
     FOUR_ROOMS_MAP,
     AntFourRoomsEnv,
     ant_achieved_subgoal,

@@ -7,11 +7,11 @@ from typing import Any
 import pytest
 
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
-import sb3_hits_envs._mujoco  # isort: skip
+import sb3_hits_envs.mujoco.mujoco_env  # isort: skip
 
 pytest.importorskip("dm_control")
 
-from sb3_hits_envs.ball_in_cup import CUP_INDICES, BallInCupEnv  # isort: skip
+from sb3_hits_envs.mujoco.ball_in_cup import CUP_INDICES, BallInCupEnv  # isort: skip
 
 import gymnasium as gym
 import numpy as np

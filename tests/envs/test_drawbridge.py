@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_hits_envs  # noqa: F401  (registers the env ids)
-from sb3_hits_envs.drawbridge import DrawbridgeEnv, bridge_angle
+from sb3_hits_envs.drawbridge.drawbridge import DrawbridgeEnv, bridge_angle
 
 
 def _episode_return(env: DrawbridgeEnv, unfurl_from: int, horizon: int = 1000) -> tuple[float, bool]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
-from sb3_hits_envs.pendulum import GOAL_THRESHOLDS, PendulumHACEnv, pendulum_achieved_subgoal  # isort: skip
+from sb3_hits_envs.mujoco.pendulum import GOAL_THRESHOLDS, PendulumHACEnv, pendulum_achieved_subgoal  # isort: skip
 
 import gymnasium as gym
 import mujoco

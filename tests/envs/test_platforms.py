@@ -11,14 +11,14 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_hits_envs  # noqa: F401  (registers the env ids)
-from sb3_hits_envs.platforms import (
+from sb3_hits_envs.platforms.platforms import (
     TRIGGER_ACTIVE_STEPS,
     PlatformsEnv,
     PlatformsTimeEnv,
-    ScriptedController,
     platform0_y,
     platform1_y,
 )
+from sb3_hits_envs.platforms.scripted import ScriptedController
 
 ENV_IDS = ["Platforms-v1", "PlatformsTime-v1"]
 

@@ -12,10 +12,11 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_hits_envs  # noqa: F401  (registers the env ids)
-from sb3_hits_envs.platforms import PlatformsEnv, ScriptedController
+from sb3_hits_envs.platforms import PlatformsEnv
+from sb3_hits_envs.platforms.scripted import ScriptedController
 
 pytest.importorskip("Box2D")
-from sb3_hits_envs.platforms_box2d import PlatformsBox2DEnv
+from sb3_hits_envs.platforms.platforms_box2d import PlatformsBox2DEnv
 
 DT = 1.0 / 60.0
 

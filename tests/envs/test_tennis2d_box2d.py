@@ -17,7 +17,7 @@ import sb3_hits_envs  # noqa: F401  (registers the env ids)
 from sb3_hits_envs.tennis2d import Tennis2DEnv
 
 pytest.importorskip("Box2D")
-from sb3_hits_envs.tennis2d_box2d import Tennis2DBox2DEnv
+from sb3_hits_envs.tennis2d.tennis2d_box2d import Tennis2DBox2DEnv
 
 BALL_MASS = 0.01 * math.pi * 0.05**2
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 # The env modules choose MuJoCo's headless OpenGL backend, so import them before anything imports mujoco.
-from sb3_hits_envs.ur5 import (  # isort: skip
+from sb3_hits_envs.mujoco.ur5 import (  # isort: skip
     UR5ReacherEnv,
     ur5_achieved_subgoal,
     ur5_goal_is_feasible,
@@ -18,7 +18,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_hits_envs  # noqa: F401  (registers the env ids)
-from sb3_hits_envs._mujoco import wrap_angle
+from sb3_hits_envs.mujoco.mujoco_env import wrap_angle
 
 DEG10 = np.deg2rad(10.0)
 
