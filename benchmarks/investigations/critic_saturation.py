@@ -7,15 +7,16 @@ the entropy part, on replay samples, and gives the make-up of its replay batches
 and real goals) under SB3's uniform draw and as the original's buffer of stored hindsight copies drew them
 (``stored_copies``); it writes ``benchmarks/results/<env>/critic_<run>.md``:
 
-    python benchmarks/critic_saturation.py inspect --env Platforms-v1 --run hits_seed0
+    python benchmarks/investigations/critic_saturation.py inspect --env Platforms-v1 --run hits_seed0
 
 ``track`` trains a fresh HiTS run (the yml's settings, optionally overridden) and, every ``--chunk`` env steps,
 records the pre-squash outputs ``x`` of the higher level's first Q-head on 2,048 replay samples (median, extremes,
 share with x > 10, where the plain gradient through the squash is below 5e-5 of the error's) and the largest
 target; it writes ``benchmarks/results/<env>/critic_track_<name>.csv``:
 
-    python benchmarks/critic_saturation.py track --env Drawbridge-v1 --seed 0 --steps 42000 --name matching
-    python benchmarks/critic_saturation.py track --env Drawbridge-v1 --seed 0 --steps 42000 --name mse \\
+    python benchmarks/investigations/critic_saturation.py track --env Drawbridge-v1 --seed 0 --steps 42000 \\
+        --name matching
+    python benchmarks/investigations/critic_saturation.py track --env Drawbridge-v1 --seed 0 --steps 42000 --name mse \\
         --set learner_kwargs.squashed_critic_loss=mse
 """
 
@@ -30,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))  # benchmarks/, for reproduce
 
 import reproduce
 
@@ -160,7 +161,7 @@ def inspect_run(env_id: str, run: str, n_samples: int, folder: str = "") -> str:
         f"# {env_id} `{run}`: the higher level's critic at {model.num_timesteps:,} steps",
         "",
         f"{n_samples:,} replay samples; α = {parts['alpha'][0]:.4g}, γ = {learner.gamma}. Produced by "
-        f"`python benchmarks/critic_saturation.py inspect --env {env_id} --run {run}"
+        f"`python benchmarks/investigations/critic_saturation.py inspect --env {env_id} --run {run}"
         + (f" --folder {folder}`." if folder else "`."),
         "",
         "| quantity | 5% | median | 95% |",

@@ -15,8 +15,8 @@ deterministic hierarchy on 20 fixed episodes every 2,000 steps (as ``tests/test_
 JSON line per run to ``--output`` (appending, so settings can run in parallel processes) and, with ``--report``,
 the table ``benchmarks/results/MomentumGate-v1/hindsight_sampling.md`` from those lines.
 
-    python benchmarks/hindsight_sampling.py --settings sb3 pairs fractional both copies --seeds 0 1 2 3
-    python benchmarks/hindsight_sampling.py --report
+    python benchmarks/investigations/hindsight_sampling.py --settings sb3 pairs fractional both copies --seeds 0 1 2 3
+    python benchmarks/investigations/hindsight_sampling.py --report
 """
 
 from __future__ import annotations
@@ -26,8 +26,9 @@ import copy
 import json
 import pathlib
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "MomentumGate-v1"
+RESULTS = pathlib.Path(__file__).resolve().parent.parent / "results" / "MomentumGate-v1"
 RUNS = RESULTS / "hindsight_sampling.jsonl"
+SCRIPT = "benchmarks/investigations/hindsight_sampling.py"
 EVAL_EVERY = 2_000
 N_EVAL_EPISODES = 20
 # {setting: {level's kwargs: its buffer options}}; an option not named keeps its default (False).
@@ -73,14 +74,12 @@ def report() -> pathlib.Path:
     for setting in SETTINGS:
         seeds = sorted(record["seed"] for record in records if record["setting"] == setting)
         if seeds:
-            commands.append(
-                f"    python benchmarks/hindsight_sampling.py --settings {setting} --seeds {' '.join(map(str, seeds))}"
-            )
+            commands.append(f"    python {SCRIPT} --settings {setting} --seeds {' '.join(map(str, seeds))}")
     lines = [
         "# MomentumGate-v1: HiTS with five ways of drawing hindsight goals",
         "",
         "Deterministic success on 20 fixed episodes every 2,000 env steps (runs in `hindsight_sampling.jsonl`).",
-        "Produced by (one process per setting), then `python benchmarks/hindsight_sampling.py --report`:",
+        f"Produced by (one process per setting), then `python {SCRIPT} --report`:",
         "",
         *commands,
         "",

@@ -25,7 +25,7 @@ details of one engine's contacts fails on the other.
 
 Usage::
 
-    python benchmarks/platforms_engines.py --original --runs Platforms-v1/hits-released_seed0 \
+    python benchmarks/investigations/platforms_engines.py --original --runs Platforms-v1/hits-released_seed0 \
         --output benchmarks/results/Platforms-v1/engines.md
 """
 
@@ -46,7 +46,7 @@ from sb3_hits_envs.platforms.platforms import BALL_RADIUS, PLATFORM_SIZE, Platfo
 from sb3_hits_envs.platforms.platforms_box2d import PlatformsBox2DEnv
 from sb3_hits_envs.platforms.scripted import ScriptedController
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+RESULTS = pathlib.Path(__file__).resolve().parent.parent / "results"
 
 ENGINES: dict[str, Callable[[], PlatformsEnv]] = {
     "pymunk (Platforms-v1)": PlatformsEnv,
@@ -418,7 +418,7 @@ def main() -> None:
     motions = {name: ground_motion(make()) for name, make in ENGINES.items()}
     run_rows = evaluate_runs(args.runs, args.episodes)
     command = (
-        f"python benchmarks/platforms_engines.py --phases {args.phases} --noises "
+        f"python benchmarks/investigations/platforms_engines.py --phases {args.phases} --noises "
         f"{' '.join(str(n) for n in args.noises)} --seeds {args.seeds}"
         + (f" --original --original-noise {args.original_noise}" if args.original else "")
         + (f" --runs {' '.join(args.runs)} --episodes {args.episodes}" if args.runs else "")

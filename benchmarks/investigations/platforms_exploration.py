@@ -20,7 +20,7 @@ ball high on the elevator, on platform1, high on platform1, on the ledge, at the
 subgoals the lower level missed when their time ran out, and writes
 ``benchmarks/results/Platforms-v1/exploration_<run>.md``:
 
-    python benchmarks/platforms_exploration.py --run hits_seed0 --episodes 200
+    python benchmarks/investigations/platforms_exploration.py --run hits_seed0 --episodes 200
 
 With ``--trace`` it also lists the timed subgoals of one episode of the evaluation's policy (both levels
 deterministic): what the higher level asks for, and where the ball is when each is due.
@@ -49,7 +49,7 @@ import numpy as np
 
 from sb3_hits_envs.platforms.platforms import DT
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))  # benchmarks/, for reproduce
 
 import reproduce
 
@@ -58,7 +58,7 @@ if TYPE_CHECKING:
 
     from sb3_hits import HiTS
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "Platforms-v1"
+RESULTS = reproduce.RESULTS / "Platforms-v1"
 
 # Stages of the solution, each a test on the ball's position (x, y) and whether the trigger has fired.
 STAGES: dict[str, Any] = {
@@ -249,7 +249,7 @@ def replay_shares(run: str) -> tuple[int, dict[str, float]]:
     """
     from stable_baselines3.common.save_util import load_from_pkl
 
-    path = RESULTS.parent.parent / "checkpoints" / "Platforms-v1" / f"{run}_buffers.pkl"
+    path = reproduce.CHECKPOINTS / "Platforms-v1" / f"{run}_buffers.pkl"
     if not path.exists():
         sys.exit(f"No replay buffers at {path} (they are not in git): run without --replay.")
     lower = load_from_pkl(path)["level_0"]
@@ -308,7 +308,8 @@ def main(argv: list[str] | None = None) -> None:
         shares[source] = {name: count / args.episodes for name, count in counts.items()}
         shares[source]["timed subgoals missed (share of those whose time ran out)"] = missed / max(timed_out, 1)
         print(f"{source}: " + ", ".join(f"{name} {share:.3f}" for name, share in shares[source].items()), flush=True)
-    command = "python benchmarks/platforms_exploration.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    arguments = argv if argv is not None else sys.argv[1:]
+    command = "python benchmarks/investigations/platforms_exploration.py " + " ".join(arguments)
     lines = [
         f"# Platforms-v1: how far the lower level of `{args.run}` gets while exploring",
         "",

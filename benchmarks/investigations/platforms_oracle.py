@@ -9,7 +9,7 @@ trained lower level then runs on its own, deterministic, one subgoal after the o
 when the script has, it gets the last subgoal once more with Δt_max. Script and lower level run in the env the run
 was trained with (its ``--env-kwarg``, in the run's JSON).
 
-    python benchmarks/platforms_oracle.py --run hits_seed0
+    python benchmarks/investigations/platforms_oracle.py --run hits_seed0
 
 prints, per env seed, whether the lower level solved the task and how far it was from each subgoal when due, and
 writes ``benchmarks/results/Platforms-v1/oracle_<run>.md``.
@@ -25,14 +25,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))  # benchmarks/, for reproduce
 
 import reproduce
 
 if TYPE_CHECKING:
     from sb3_hits import HiTS
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "Platforms-v1"
+RESULTS = reproduce.RESULTS / "Platforms-v1"
 
 
 @dataclass
@@ -242,7 +242,8 @@ def main(argv: list[str] | None = None) -> None:
             f"{'solves at step ' + str(episode.steps) if episode.success else 'fails'}",
             flush=True,
         )
-    command = "python benchmarks/platforms_oracle.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    arguments = argv if argv is not None else sys.argv[1:]
+    command = "python benchmarks/investigations/platforms_oracle.py " + " ".join(arguments)
     output = RESULTS / f"oracle_{args.run}{args.name}.md"
     output.write_text(report(args.run, command.strip(), episodes, script_steps))
     print(f"wrote {output}")

@@ -18,7 +18,8 @@ same balls and actions and reports the largest difference of ball and joint stat
 
 Usage::
 
-    python benchmarks/tennis_engines.py --episodes 1000 --roboball2d --output benchmarks/results/Tennis2D-v1/engines.md
+    python benchmarks/investigations/tennis_engines.py --episodes 1000 --roboball2d \\
+        --output benchmarks/results/Tennis2D-v1/engines.md
 """
 
 from __future__ import annotations
@@ -182,7 +183,7 @@ def to_markdown(
     lines = [
         "# Tennis2D: pymunk against the original's Box2D physics",
         "",
-        f"Command: `python benchmarks/tennis_engines.py --episodes {args.episodes} --hold {args.hold}"
+        f"Command: `python benchmarks/investigations/tennis_engines.py --episodes {args.episodes} --hold {args.hold}"
         + (" --roboball2d" if difference is not None else "")
         + (f" --output {args.output}`" if args.output else "`"),
         "",

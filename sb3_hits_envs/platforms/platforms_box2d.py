@@ -24,7 +24,7 @@ anew in ``reset`` (so the same seed gives the same episode) and the first observ
 their step-0 positions rather than where the previous episode left them.
 
 Stepped beside the original env (dyn_rl_benchmarks 1.0.3) with the same actions, a new one per episode, it gives
-the same observations to float32 rounding (``benchmarks/platforms_engines.py --original``).
+the same observations to float32 rounding (``benchmarks/investigations/platforms_engines.py --original``).
 
 Needs the ``box2d`` package (``pip install box2d``; part of the ``envs`` extra).
 """
