@@ -119,6 +119,7 @@ def test_tune_reports_the_best_parameters(tmp_path: pathlib.Path, capsys: pytest
     assert "2 trials (2 complete)" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_rl_zoo_scripts_with_the_algorithms_registered(tmp_path: pathlib.Path) -> None:
     environment = {**os.environ, "PYTHONPATH": str(ROOT)}
     # No --gym-packages: the installed project's gymnasium.envs entry point registers the env.

@@ -358,7 +358,7 @@ def test_bad_inputs_raise_clear_errors():
         HiTS("MultiInputPolicy", "NoSuchEnv-v0")
 
 
-@pytest.mark.parametrize("vec_env_class", [DummyVecEnv, SubprocVecEnv])
+@pytest.mark.parametrize("vec_env_class", [DummyVecEnv, pytest.param(SubprocVecEnv, marks=pytest.mark.slow)])
 def test_vectorized_envs_keep_one_hierarchy_state_each(vec_env_class):
     env = vec_env_class([make_gate_env for _ in range(3)])
     model = HiTS(

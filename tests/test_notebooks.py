@@ -19,6 +19,7 @@ def run_notebook(name: str, workdir: pathlib.Path) -> list:
     return [output for cell in notebook.cells if cell.cell_type == "code" for output in cell.outputs]
 
 
+@pytest.mark.slow
 def test_quickstart_notebook_runs(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("SB3_HITS_NOTEBOOK_STEPS", "4000")
     monkeypatch.setenv("OMP_NUM_THREADS", "1")

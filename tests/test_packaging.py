@@ -175,6 +175,7 @@ def test_wheel_finds_its_files_and_resolves_env_ids_through_the_entry_point(whee
     ]
 
 
+@pytest.mark.slow
 def test_wheel_command_line_trains_with_its_hyperparameter_file(wheel_site: pathlib.Path) -> None:
     pytest.importorskip("rl_zoo3")
     work = wheel_site.parent / "cli_run"

@@ -195,6 +195,7 @@ def test_an_env_id_is_made_for_rgb_array_rendering():
     assert model.env.get_attr("render_mode") == ["rgb_array"]
 
 
+@pytest.mark.slow
 def test_hac_falls_back_when_its_rule_cannot_reach_worker_processes():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 

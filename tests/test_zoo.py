@@ -222,6 +222,7 @@ def test_storages(tmp_path: pathlib.Path) -> None:
         open_storage("nosuchdb://user@localhost/db")
 
 
+@pytest.mark.slow
 def test_two_tune_workers_share_one_study(tmp_path: pathlib.Path) -> None:
     journal = tmp_path / "study.log"
     command = [
