@@ -1,8 +1,8 @@
 """
 Platforms on pymunk (Platforms-v1) against the original's Box2D physics (PlatformsBox2D-v1): how forgiving is each?
 
-The scripted controller of ``sb3_hits_envs.platforms`` solves both. This script measures, per engine, over a grid of
-launch phases (the controller's one timing choice) and with Gaussian noise added to its actions:
+The scripted controller of ``sb3_hits_envs.platforms.scripted`` solves both. This script measures, per engine, over a
+grid of launch phases (the controller's one timing choice) and with Gaussian noise added to its actions:
 
 * the share of episodes that reach the goal and the mean steps to the goal;
 * the share that get the ball onto platform1 (the transfer the learned lower levels miss on Platforms-v1);
@@ -25,7 +25,7 @@ details of one engine's contacts fails on the other.
 
 Usage::
 
-    python benchmarks/platforms_engines.py --original --runs Platforms-v1/hits-released_seed0 \
+    python benchmarks/investigations/platforms_engines.py --original --runs Platforms-v1/hits-released_seed0 \
         --output benchmarks/results/Platforms-v1/engines.md
 """
 
@@ -42,10 +42,11 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from sb3_hits_envs.platforms import BALL_RADIUS, PLATFORM_SIZE, PlatformsEnv, ScriptedController
-from sb3_hits_envs.platforms_box2d import PlatformsBox2DEnv
+from sb3_hits_envs.platforms.platforms import BALL_RADIUS, PLATFORM_SIZE, PlatformsEnv
+from sb3_hits_envs.platforms.platforms_box2d import PlatformsBox2DEnv
+from sb3_hits_envs.platforms.scripted import ScriptedController
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+RESULTS = pathlib.Path(__file__).resolve().parent.parent / "results"
 
 ENGINES: dict[str, Callable[[], PlatformsEnv]] = {
     "pymunk (Platforms-v1)": PlatformsEnv,
@@ -417,7 +418,7 @@ def main() -> None:
     motions = {name: ground_motion(make()) for name, make in ENGINES.items()}
     run_rows = evaluate_runs(args.runs, args.episodes)
     command = (
-        f"python benchmarks/platforms_engines.py --phases {args.phases} --noises "
+        f"python benchmarks/investigations/platforms_engines.py --phases {args.phases} --noises "
         f"{' '.join(str(n) for n in args.noises)} --seeds {args.seeds}"
         + (f" --original --original-noise {args.original_noise}" if args.original else "")
         + (f" --runs {' '.join(args.runs)} --episodes {args.episodes}" if args.runs else "")

@@ -18,7 +18,8 @@ same balls and actions and reports the largest difference of ball and joint stat
 
 Usage::
 
-    python benchmarks/tennis_engines.py --episodes 1000 --roboball2d --output benchmarks/results/Tennis2D-v1/engines.md
+    python benchmarks/investigations/tennis_engines.py --episodes 1000 --roboball2d \\
+        --output benchmarks/results/Tennis2D-v1/engines.md
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from sb3_hits_envs.tennis2d import Tennis2DEnv
-from sb3_hits_envs.tennis2d_box2d import Tennis2DBox2DEnv
+from sb3_hits_envs.tennis2d.tennis2d_box2d import Tennis2DBox2DEnv
 
 ARRIVAL_X = 1.3  # m: just in front of the robot's base at x = 1
 FAST_SPIN = 20.0  # rad/s: a carried-over rolling spin, well above the gun's N(0, 5)
@@ -182,7 +183,7 @@ def to_markdown(
     lines = [
         "# Tennis2D: pymunk against the original's Box2D physics",
         "",
-        f"Command: `python benchmarks/tennis_engines.py --episodes {args.episodes} --hold {args.hold}"
+        f"Command: `python benchmarks/investigations/tennis_engines.py --episodes {args.episodes} --hold {args.hold}"
         + (" --roboball2d" if difference is not None else "")
         + (f" --output {args.output}`" if args.output else "`"),
         "",
