@@ -2,7 +2,7 @@
 Share of testing penalties in the higher level's replay batches, drawn as SB3 draws (``transition``) and as stored
 hindsight copies (``copies``), on every env with a trained HiTS run.
 
-    python benchmarks/penalty_share.py --steps 30000
+    python benchmarks/investigations/penalty_share.py --steps 30000
 
 Each env's committed HiTS checkpoint acts (without training, its lower level stochastic while a subgoal is tested)
 for ``--steps`` env steps into empty buffers; the higher level's batches are then drawn both ways. Writes
@@ -16,7 +16,7 @@ import pathlib
 
 import numpy as np
 
-ROOT = pathlib.Path(__file__).resolve().parent
+ROOT = pathlib.Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 # {env: HiTS run whose checkpoint acts}
 RUNS = {
@@ -78,7 +78,7 @@ def main() -> None:
         "",
         f"Each env's HiTS checkpoint acted for {args.steps:,} env steps without training (the lower level stochastic",
         "while a subgoal is tested); the higher level's batches drawn both ways "
-        f"({args.samples:,} entries each): `python benchmarks/penalty_share.py --steps {args.steps}`.",
+        f"({args.samples:,} entries each): `python benchmarks/investigations/penalty_share.py --steps {args.steps}`.",
         "",
         "| env | run | missed tested subgoals | penalties among stored transitions | in batches, transition draw "
         "| in batches, copies draw |",

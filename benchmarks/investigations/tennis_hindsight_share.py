@@ -2,7 +2,7 @@
 How many of the higher level's transitions on Tennis2D can take a hindsight goal, with and without the env's
 interruption of the current subgoal at the ball's second bounce.
 
-    python benchmarks/tennis_hindsight_share.py --episodes 100 --env Tennis2D-v1
+    python benchmarks/investigations/tennis_hindsight_share.py --episodes 100 --env Tennis2D-v1
 
 The higher level's HER on Tennis2D may only use achieved goals at the ball's second bounce
 (``hindsight_goal_filter``). Without the interruption, a higher-level transition ends at that step only by chance;
@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+RESULTS = pathlib.Path(__file__).resolve().parent.parent / "results"
 
 
 class WithoutInterruption(gym.Wrapper):
@@ -109,7 +109,7 @@ def main() -> None:
         f"# {args.env}: the higher level's transitions that can take a hindsight goal",
         "",
         f"Random policies at both levels, {args.episodes} episodes, budget 8, seed {args.seed}:",
-        f"`python benchmarks/tennis_hindsight_share.py --episodes {args.episodes} --env {args.env}`.",
+        f"`python benchmarks/investigations/tennis_hindsight_share.py --episodes {args.episodes} --env {args.env}`.",
         "",
         "| | " + " | ".join(keys) + " |",
         "|---|" + "---|" * len(keys),
