@@ -47,7 +47,7 @@ _ENVS = {
 }
 
 ENV_IDS = tuple(_ENVS)
-_EPISODE_END = WrapperSpec("HierarchyEpisodeEnd", "sb3_hits.wrappers:HierarchyEpisodeEnd", {})
+_EPISODE_END = WrapperSpec("HierarchyEpisodeEnd", "sb3_hits_envs.hierarchy_wrappers:HierarchyEpisodeEnd", {})
 
 
 def register_envs() -> None:

@@ -11,6 +11,7 @@ import pymunk
 from gymnasium import spaces
 
 from sb3_hits_envs.core import SubgoalRenderMixin, SubgoalSpec
+from sb3_hits_envs.hierarchy_wrappers import INTERRUPT_SUBGOAL_KEY
 
 
 def second_bounce_goals(achieved_goal: np.ndarray) -> np.ndarray:
@@ -420,7 +421,7 @@ class Tennis2DEnv(SubgoalRenderMixin, gym.Env):
         info = self._info(is_success)
         # The second bounce decides the episode: the hierarchy ends its current subgoal there, so that one
         # higher-level transition ends at the only achieved goal its hindsight goals may use.
-        info["interrupt_subgoal"] = bouncing_second_time
+        info[INTERRUPT_SUBGOAL_KEY] = bouncing_second_time
         return observation, reward, is_success, False, info
 
     def _observe(self, bouncing_second_time: bool) -> dict[str, np.ndarray]:

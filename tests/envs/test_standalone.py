@@ -57,3 +57,31 @@ def test_every_env_module_imports_without_torch_or_sb3() -> None:
     assert result.returncode == 0, result.stderr
     # The first module whose import loads a heavy module is named (one interpreter, modules imported in turn).
     assert result.stdout.splitlines()[-1] == "light"
+
+
+MAKE_EACH = """
+import sys
+import gymnasium as gym
+import sb3_hits_envs
+heavy = {heavy!r}
+for env_id in {env_ids!r}:
+    gym.make(env_id).close()
+    loaded = [module for module in heavy if module in sys.modules]
+    if loaded:
+        print(env_id, "loads", *loaded)
+        break
+else:
+    print("light")
+"""
+
+
+def test_making_a_registered_env_imports_without_torch_or_sb3() -> None:
+    # Registered envs carry HierarchyEpisodeEnd, which lives with the envs for this reason.
+    env_ids = ["Drawbridge-v1", "Platforms-v1", "Tennis2D-v1", "MomentumGate-v1", "UR5Reacher-v1"]
+    code = MAKE_EACH.format(heavy=HEAVY_MODULES, env_ids=env_ids)
+    environment = {**os.environ, "PYTHONPATH": str(ROOT)}
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=environment, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines()[-1] == "light"
