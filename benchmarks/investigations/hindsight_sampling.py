@@ -34,19 +34,35 @@ EVAL_EVERY = 2_000
 N_EVAL_EPISODES = 20
 # {setting: {level's kwargs: its buffer options}}, each level's draw named (the defaults changed since these ran).
 SB3_DRAW = {"hindsight_sampling": "transition"}
-SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
-    "sb3": {"low_kwargs": SB3_DRAW, "high_kwargs": SB3_DRAW},
-    "pairs": {"low_kwargs": {"hindsight_sampling": "pair"}, "high_kwargs": SB3_DRAW},
-    "fractional": {"low_kwargs": {**SB3_DRAW, "fractional_time_left": True}, "high_kwargs": SB3_DRAW},
-    "both": {"low_kwargs": {"hindsight_sampling": "pair", "fractional_time_left": True}, "high_kwargs": SB3_DRAW},
-    "copies": {"low_kwargs": SB3_DRAW, "high_kwargs": {"hindsight_sampling": "copies"}},
+# The first five ran when the lower level was deterministic while a subgoal was tested (then the default).
+DETERMINISTIC = {"deterministic_testing": True}
+SETTINGS: dict[str, dict[str, Any]] = {
+    "sb3": {"low_kwargs": SB3_DRAW, "high_kwargs": SB3_DRAW, **DETERMINISTIC},
+    "pairs": {"low_kwargs": {"hindsight_sampling": "pair"}, "high_kwargs": SB3_DRAW, **DETERMINISTIC},
+    "fractional": {"low_kwargs": {**SB3_DRAW, "fractional_time_left": True}, "high_kwargs": SB3_DRAW, **DETERMINISTIC},
+    "both": {
+        "low_kwargs": {"hindsight_sampling": "pair", "fractional_time_left": True},
+        "high_kwargs": SB3_DRAW,
+        **DETERMINISTIC,
+    },
+    "copies": {"low_kwargs": SB3_DRAW, "high_kwargs": {"hindsight_sampling": "copies"}, **DETERMINISTIC},
+    # The stochastic lower level while tested: with SB3's draw, and HiTS's defaults (copies at the higher level).
+    "stochastic": {"low_kwargs": SB3_DRAW, "high_kwargs": SB3_DRAW},
+    "defaults": {},
 }
-# (level, option, its value when the setting does not name it)
+# (level, option, its value when the setting does not name it: HiTS's defaults)
 COLUMNS = (
     ("low_kwargs", "hindsight_sampling", "transition"),
     ("low_kwargs", "fractional_time_left", False),
-    ("high_kwargs", "hindsight_sampling", "transition"),
+    ("high_kwargs", "hindsight_sampling", "copies"),
 )
+
+
+def setting_flags(options: dict[str, Any]) -> str:
+    """The table cells of one setting: each level's draw, fractional times, and the testing mode."""
+    cells = [str(options.get(level, {}).get(option, unset)) for level, option, unset in COLUMNS]
+    cells.append("deterministic" if options.get("deterministic_testing", False) else "stochastic")
+    return " | ".join(cells)
 
 
 def run(setting: str, seed: int, steps: int) -> dict[str, object]:
@@ -64,8 +80,8 @@ def run(setting: str, seed: int, steps: int) -> dict[str, object]:
         return gym.wrappers.TimeLimit(MomentumGateEnv(), max_episode_steps=100)
 
     kwargs = copy.deepcopy(HITS_KWARGS)
-    for level_key, options in SETTINGS[setting].items():
-        kwargs[level_key] = {**kwargs.get(level_key, {}), **options}
+    for key, options in SETTINGS[setting].items():
+        kwargs[key] = {**kwargs.get(key, {}), **options} if isinstance(options, dict) else options
     model = HiTS("MultiInputPolicy", make_env(), seed=seed, **kwargs)
     curve = []
     while model.num_timesteps < steps:
@@ -90,12 +106,12 @@ def report() -> pathlib.Path:
         "",
         *commands,
         "",
-        "| setting | lower level's draw | fractional_time_left | higher level's draw | seed "
+        "| setting | lower level's draw | fractional_time_left | higher level's draw | testing | seed "
         "| success every 2k steps | best | seeds reaching 0.8 |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for setting, options in SETTINGS.items():
-        flags = " | ".join(str(options.get(level, {}).get(option, unset)) for level, option, unset in COLUMNS)
+        flags = setting_flags(options)
         runs = sorted((record for record in records if record["setting"] == setting), key=lambda r: r["seed"])
         reaching = sum(max(record["curve"]) >= 0.8 for record in runs)
         for record in runs:
