@@ -180,7 +180,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
         trains after every finished episode
     :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
-    :param testing_fraction: share of subgoals tested (a missed tested subgoal is penalized; see the subclasses' ``deterministic_testing``)
+    :param testing_fraction: share of subgoals tested (a missed tested subgoal is penalized; see the subclasses'
+        ``deterministic_testing``)
     :param random_action_fraction: share of actions drawn uniformly at every level during training
     :param hindsight_goal_filter: ``(achieved_goals) -> bool`` mask of the env's achieved goals that the top
         level's HER may use as goals (default: ``env.unwrapped.hindsight_goal_filter`` if the env has one, else all)
