@@ -282,6 +282,7 @@ def measure(phases: np.ndarray, noises: list[float], seeds: int) -> list[dict[st
 def evaluate_runs(runs: list[str], episodes: int) -> list[dict[str, object]]:
     """Evaluate each run's final model on each engine, deterministic and sampled."""
     import gymnasium as gym
+    import reproduce
 
     from sb3_hits import HiTS
     from sb3_hits.evaluation import evaluate_hierarchy
@@ -291,7 +292,8 @@ def evaluate_runs(runs: list[str], episodes: int) -> list[dict[str, object]]:
         env_id, name = run.split("/")
         for engine, make in ENGINES.items():
             env = gym.wrappers.TimeLimit(make(), max_episode_steps=500)
-            model = HiTS.load(RESULTS / env_id / "checkpoints" / name / "model.zip", env=env)
+            model_path = reproduce.checkpoint_files(RESULTS / env_id / "checkpoints" / name) / "model.zip"
+            model = HiTS.load(model_path, env=env)
             for deterministic in (True, False):
                 result = evaluate_hierarchy(model, env, n_eval_episodes=episodes, deterministic=deterministic, seed=100)
                 rows.append(

@@ -249,7 +249,7 @@ def replay_shares(run: str) -> tuple[int, dict[str, float]]:
     """
     from stable_baselines3.common.save_util import load_from_pkl
 
-    path = RESULTS.parent.parent / "checkpoints" / "Platforms-v1" / f"{run}_buffers.pkl"
+    path = reproduce.buffer_path(RESULTS / "checkpoints" / run)
     if not path.exists():
         sys.exit(f"No replay buffers at {path} (they are not in git): run without --replay.")
     lower = load_from_pkl(path)["level_0"]
@@ -283,7 +283,7 @@ def main(argv: list[str] | None = None) -> None:
 
     th.set_num_threads(1)
     th.manual_seed(args.seed)
-    model_path = RESULTS / "checkpoints" / args.run / "model.zip"
+    model_path = reproduce.checkpoint_files(RESULTS / "checkpoints" / args.run) / "model.zip"
     if not model_path.exists():
         sys.exit(
             f"No checkpoint at {model_path}: name a HiTS run of benchmarks/results/Platforms-v1 (e.g. hits_seed0)."

@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> None:
     from sb3_hits import HiTS
 
     th.set_num_threads(1)
-    model_path = RESULTS / "checkpoints" / args.run / "model.zip"
+    model_path = reproduce.checkpoint_files(RESULTS / "checkpoints" / args.run) / "model.zip"
     if not model_path.exists():
         sys.exit(
             f"No checkpoint at {model_path}: name a HiTS run of benchmarks/results/Platforms-v1 (e.g. hits_seed0)."

@@ -8,10 +8,14 @@ Reproduction runs: several seeds of HiTS, HAC, HAC+time or SAC+HER on one env, r
 every ``--eval-every`` steps (success rate and return; hierarchies end episodes at their subgoal budget, as in
 training; beside them each CSV row holds training windows: the success rate of the last 100 training episodes
 and, for hierarchies, the share of the last 100 timed subgoals the lower level achieved and their mean Δt) and
-checkpoints after every evaluation: model, replay buffers, evaluation log and RNG states. Started
-again with the same arguments, a run continues where its last checkpoint stopped (the episode that was running
-is lost). Models and RNG states are committed under ``benchmarks/results/<env>/checkpoints/``; replay buffers stay
-in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone goes on with empty buffers (a
+checkpoints after every evaluation: model, replay buffers, RNG states and the number of CSV rows, switched
+together by one atomic pointer file (``<run>/CURRENT`` naming the version folder ``<run>/v<steps>-<id>/``), so
+that a kill at any instant leaves the previous checkpoint or the new one, whole. Started again with the same
+arguments, a run continues where its last checkpoint stopped (the episode that was running is lost; later CSV
+rows are dropped, the file replaced atomically); a second process on the same run is refused (a lock per run), and
+workers end when the command that started them dies. Models and RNG states are committed under
+``benchmarks/results/<env>/checkpoints/``; replay buffers stay in ``benchmarks/checkpoints/`` (not in git, one file
+per version), so a run resumed on a fresh clone goes on with empty buffers (a
 hierarchy's trained levels refill them for their ``learning_starts`` steps before they train again) and says so
 in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``sb3_hits/hyperparams/``
 (``--hyperparams`` to choose another file). New runs train every level with :class:`~sb3_hits.FastSAC`
@@ -34,16 +38,32 @@ import copy
 import csv
 import json
 import multiprocessing
+import os
 import pathlib
 import pickle
 import random
 import shlex
 import shutil
 import time
+import zipfile
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from crash_safe import (
+    POINTER,
+    Checkpoint,
+    RunLockedError,
+    crash_point,
+    end_with_parent,
+    fsync_path,
+    new_version,
+    read_pointer,
+    run_lock,
+    write_atomic,
+    write_csv_atomic,
+    write_pointer,
+)
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -332,50 +352,249 @@ def learner_class_named(name: str) -> type[OffPolicyAlgorithm]:
     return classes[name]
 
 
-def buffer_path(folder: pathlib.Path) -> pathlib.Path:
-    """Where a run's replay buffers live: outside git, under benchmarks/checkpoints/."""
+def buffers_folder(folder: pathlib.Path) -> pathlib.Path:
+    """Where a run's replay buffers live, a file per checkpoint version: outside git, under benchmarks/checkpoints/."""
+    return CHECKPOINTS / folder.parent.parent.name / f"{folder.name}_buffers"
+
+
+def legacy_buffer_path(folder: pathlib.Path) -> pathlib.Path:
+    """The one replay-buffers file of a run checkpointed before checkpoints were versioned."""
     return CHECKPOINTS / folder.parent.parent.name / f"{folder.name}_buffers.pkl"
 
 
-def save_checkpoint(model: Any, folder: pathlib.Path) -> None:
-    """Model, replay buffers and RNG states, written so that an interrupted save leaves the last one usable."""
+def lock_path(folder: pathlib.Path) -> pathlib.Path:
+    """A run's lock file: on this machine's disk beside its buffers (a lock shared through git would mean nothing)."""
+    return CHECKPOINTS / folder.parent.parent.name / f"{folder.name}.lock"
+
+
+def buffer_path(folder: pathlib.Path) -> pathlib.Path:
+    """The replay buffers of a run's current checkpoint (only the machine that trained it has them)."""
+    checkpoint = read_pointer(folder)
+    if checkpoint is None:
+        return legacy_buffer_path(folder)
+    return buffers_folder(folder) / f"{checkpoint.version}.pkl"
+
+
+def checkpoint_files(folder: pathlib.Path) -> pathlib.Path:
+    """
+    The folder of a run's current ``model.zip`` and ``rng.pkl``: the version its pointer names, or the run's
+    folder itself for a checkpoint written before checkpoints were versioned.
+
+    :param folder: the run's checkpoint folder (:func:`run_paths`)
+    """
+    checkpoint = read_pointer(folder)
+    return folder if checkpoint is None else folder / checkpoint.version
+
+
+def rng_states(model: Any) -> dict[str, Any]:
+    """The random number generators' states a run goes on with (a hierarchy's own generator included)."""
     import torch as th
 
-    staging = folder.with_name(folder.name + ".saving")
-    staging.mkdir(parents=True, exist_ok=True)
-    model.save(staging / "model.zip")
-    buffers = buffer_path(folder)
-    buffers.parent.mkdir(parents=True, exist_ok=True)
-    model.save_replay_buffer(buffers.with_suffix(".saving.pkl"))
-    buffers.with_suffix(".saving.pkl").replace(buffers)
     # SB3 samples replay batches from NumPy's global generator: its state is part of the run.
-    rng = {"numpy": np.random.get_state(), "torch": th.get_rng_state(), "python": random.getstate()}  # noqa: NPY002
-    (staging / "rng.pkl").write_bytes(pickle.dumps(rng))
-    # Swap by renames only: a process killed at any point leaves `folder` or `folder.old` whole.
-    previous = folder.with_name(folder.name + ".old")
+    states = {"numpy": np.random.get_state(), "torch": th.get_rng_state(), "python": random.getstate()}  # noqa: NPY002
+    hierarchy_rng = getattr(model, "_rng", None)
+    if isinstance(hierarchy_rng, np.random.Generator):
+        states["hierarchy"] = hierarchy_rng.bit_generator.state
+    return states
+
+
+def set_rng_states(model: Any, states: dict[str, Any]) -> None:
+    """Restore :func:`rng_states` (checkpoints from before the hierarchy's generator was saved lack it)."""
+    import torch as th
+
+    np.random.set_state(states["numpy"])  # noqa: NPY002
+    th.set_rng_state(states["torch"])
+    random.setstate(states["python"])
+    if "hierarchy" in states and isinstance(getattr(model, "_rng", None), np.random.Generator):
+        model._rng.bit_generator.state = states["hierarchy"]
+
+
+def save_checkpoint(model: Any, folder: pathlib.Path, csv_rows: int, wall_seconds: float) -> Checkpoint:
+    """
+    Write model, RNG states and replay buffers as a new checkpoint version and switch to it in one atomic
+    replace of the run's pointer, which also records the results rows that belong to it; older versions are
+    removed only after the switch. A kill at any instant leaves the previous checkpoint or this one, whole.
+
+    :param model: the model
+    :param folder: the run's checkpoint folder
+    :param csv_rows: the evaluation rows of the run's CSV up to and including this checkpoint's
+    :param wall_seconds: training wall-clock seconds so far
+    :return: the new checkpoint
+    """
+    version = new_version(model.num_timesteps)
+    staging = folder / f"{version}.partial"
+    staging.mkdir(parents=True)
+    model.save(staging / "model.zip")
+    crash_point("checkpoint.model-written")
+    (staging / "rng.pkl").write_bytes(pickle.dumps(rng_states(model)))
+    for path in (staging / "model.zip", staging / "rng.pkl", staging):
+        fsync_path(path)
+    crash_point("checkpoint.rng-written")
+    buffers = buffers_folder(folder) / f"{version}.pkl"
+    buffers.parent.mkdir(parents=True, exist_ok=True)
+    partial_buffers = buffers.with_name(f"{version}.partial.pkl")
+    model.save_replay_buffer(partial_buffers)
+    fsync_path(partial_buffers)
+    crash_point("checkpoint.buffers-partial")
+    partial_buffers.replace(buffers)
+    fsync_path(buffers.parent)
+    crash_point("checkpoint.buffers-written")
+    staging.rename(folder / version)
+    fsync_path(folder)
+    crash_point("checkpoint.version-renamed")
+    checkpoint = Checkpoint(version, int(model.num_timesteps), csv_rows, round(wall_seconds, 1))
+    write_pointer(folder, checkpoint)
+    remove_stale_files(folder, version)
+    return checkpoint
+
+
+def remove_stale_files(folder: pathlib.Path, version: str | None) -> None:
+    """
+    Remove what is not part of a run's current checkpoint: other versions and their buffers, unfinished saves,
+    and the files of the layout from before versioned checkpoints.
+
+    :param folder: the run's checkpoint folder
+    :param version: the current version (``None``: no checkpoint yet, everything found is left over)
+    """
+    stale: list[pathlib.Path] = []
     if folder.exists():
-        folder.rename(previous)
-    staging.rename(folder)
-    if previous.exists():
-        shutil.rmtree(previous)
+        stale += [path for path in folder.iterdir() if path.name not in (POINTER, version)]
+    if buffers_folder(folder).exists():
+        stale += [path for path in buffers_folder(folder).iterdir() if path.name != f"{version}.pkl"]
+    legacy = [folder.with_name(folder.name + suffix) for suffix in (".old", ".saving")]
+    legacy += [legacy_buffer_path(folder), legacy_buffer_path(folder).with_suffix(".saving.pkl")]
+    for path in stale + [path for path in legacy if path.exists()]:
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+        crash_point("checkpoint.stale-removed")
 
 
-def recover_checkpoint(folder: pathlib.Path) -> None:
-    """Put back the previous checkpoint if a save was killed between its two renames."""
-    previous = folder.with_name(folder.name + ".old")
-    if not folder.exists() and previous.exists():
-        previous.rename(folder)
+def recover_checkpoint(folder: pathlib.Path) -> Checkpoint | None:
+    """
+    The run's current checkpoint after any interrupted save, with everything else in its folder removed.
+    A run checkpointed before checkpoints were versioned (``<run>/`` with ``<run>.old/`` and ``<run>.saving/``
+    leftovers) is first moved to a version of its own (:func:`migrate_legacy_checkpoint`).
+
+    :param folder: the run's checkpoint folder
+    :return: the checkpoint (``None``: the run has none and starts afresh)
+    """
+    checkpoint = read_pointer(folder) or migrate_legacy_checkpoint(folder)
+    if checkpoint is not None and not (folder / checkpoint.version / "model.zip").exists():
+        raise FileNotFoundError(
+            f"{folder / POINTER} names checkpoint {checkpoint.version}, which is missing from {folder}: restore the "
+            "folder from git, or delete the run's checkpoint folder and CSV to start it afresh."
+        )
+    remove_stale_files(folder, checkpoint.version if checkpoint is not None else None)
+    return checkpoint
+
+
+def legacy_checkpoint(folder: pathlib.Path) -> tuple[pathlib.Path | None, pathlib.Path | None]:
+    """
+    The latest whole checkpoint of the layout from before versioned checkpoints, and its replay buffers.
+
+    That layout saved the model into ``<run>.saving/``, replaced the buffers file, wrote the RNG states, then
+    renamed ``<run>`` to ``<run>.old`` and ``<run>.saving`` to ``<run>``, then deleted ``<run>.old``. So
+    ``<run>`` (or, between the renames, ``<run>.old``) is whole; buffers written after ``<run>.saving``'s model
+    belong to that unfinished save, which is the latest whole checkpoint if its RNG states were written after
+    them, and to no whole checkpoint else.
+
+    :param folder: the run's checkpoint folder
+    :return: the checkpoint's folder (``None``: no legacy checkpoint) and its buffers (``None``: none that match)
+    """
+    staging, previous = folder.with_name(folder.name + ".saving"), folder.with_name(folder.name + ".old")
+    whole = [path for path in (folder, previous) if (path / "model.zip").exists() and (path / "rng.pkl").exists()]
+    current = whole[0] if whole else None
+    buffers = legacy_buffer_path(folder)
+    if not buffers.exists():
+        return current, None
+    staged_model = staging / "model.zip"
+    if not staged_model.exists() or buffers.stat().st_mtime_ns < staged_model.stat().st_mtime_ns:
+        return current, buffers
+    if _is_complete_staging(staging, buffers):
+        return staging, buffers
+    return current, None
+
+
+def _is_complete_staging(staging: pathlib.Path, buffers: pathlib.Path) -> bool:
+    """Whether a legacy ``<run>.saving/`` got its RNG states after the buffers, whole (its renames alone missing)."""
+    rng = staging / "rng.pkl"
+    if not rng.exists() or rng.stat().st_mtime_ns < buffers.stat().st_mtime_ns:
+        return False
+    try:
+        pickle.loads(rng.read_bytes())
+        with zipfile.ZipFile(staging / "model.zip") as archive:
+            return archive.testzip() is None
+    except (pickle.UnpicklingError, EOFError, zipfile.BadZipFile, ValueError):
+        return False
+
+
+def saved_steps(model_zip: pathlib.Path) -> int:
+    """The env steps a saved SB3 model had trained (read from the zip's data, without loading the model)."""
+    with zipfile.ZipFile(model_zip) as archive:
+        return int(json.loads(archive.read("data"))["num_timesteps"])
+
+
+def migrate_legacy_checkpoint(folder: pathlib.Path) -> Checkpoint | None:
+    """
+    Give a checkpoint of the layout from before versioned checkpoints (:func:`legacy_checkpoint`) a version
+    and a pointer. Files are copied (the buffers linked) before the pointer is written, so a kill meanwhile
+    leaves the old layout as it was.
+
+    :param folder: the run's checkpoint folder
+    :return: the checkpoint (``None``: there is no legacy checkpoint either)
+    """
+    source, buffers = legacy_checkpoint(folder)
+    if source is None:
+        return None
+    steps = saved_steps(source / "model.zip")
+    rows = _legacy_rows(folder.parent.parent / f"{folder.name}.csv", steps)
+    version = new_version(steps)
+    staging = folder / f"{version}.partial"
+    staging.mkdir(parents=True)
+    for name in ("model.zip", "rng.pkl"):
+        shutil.copy2(source / name, staging / name)
+    if buffers is not None:
+        buffers_folder(folder).mkdir(parents=True, exist_ok=True)
+        os.link(buffers, buffers_folder(folder) / f"{version}.pkl")
+    staging.rename(folder / version)
+    crash_point("migrate.version-renamed")
+    wall_seconds = float(rows[-1]["wall_seconds"]) if rows else 0.0
+    checkpoint = Checkpoint(version, steps, len(rows), wall_seconds)
+    write_pointer(folder, checkpoint)
+    return checkpoint
+
+
+def _legacy_rows(csv_path: pathlib.Path, steps: int) -> list[dict[str, str]]:
+    """
+    The rows of a legacy run's CSV that belong to its checkpoint at ``steps``: whole rows in increasing steps up
+    to it (the layout appended an evaluation's row before its save, so one more row, or half of one, may follow).
+    """
+    if not csv_path.exists():
+        return []
+    kept: list[dict[str, str]] = []
+    with csv_path.open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            try:
+                row_steps = int(float(row["steps"]))
+                [float(row[field]) for field in CSV_FIELDS]
+            except (TypeError, ValueError):
+                break
+            if row_steps > steps or (kept and row_steps <= int(float(kept[-1]["steps"]))):
+                break
+            kept.append(row)
+    return kept
 
 
 def load_checkpoint(
     algo: str, env_id: str, folder: pathlib.Path, learner: str, env_kwargs: dict[str, Any] | None = None
 ) -> Any:
     """
-    Restore a model (SAC+HER as the ``learner`` class it was trained with), its RNG states and, where this machine
-    has them (:func:`buffer_path`), its replay buffers.
+    Restore a model (SAC+HER as the ``learner`` class it was trained with) from its run's current checkpoint,
+    its RNG states and, where this machine has them (:func:`buffer_path`), its replay buffers.
     """
     import gymnasium as gym
-    import torch as th
 
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, HiTS
@@ -387,14 +606,12 @@ def load_checkpoint(
         "hac_time": HAC,
         "sac": learner_class_named(learner),
     }
-    model = model_classes[algo].load(folder / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
+    files = checkpoint_files(folder)
+    model = model_classes[algo].load(files / "model.zip", env=gym.make(env_id, **(env_kwargs or {})))
     buffers = buffer_path(folder)
     if buffers.exists():  # a fresh clone has the model but not the buffers: they stay empty
         model.load_replay_buffer(buffers)
-    rng = pickle.loads((folder / "rng.pkl").read_bytes())
-    np.random.set_state(rng["numpy"])  # noqa: NPY002
-    th.set_rng_state(rng["torch"])
-    random.setstate(rng["python"])
+    set_rng_states(model, pickle.loads((files / "rng.pkl").read_bytes()))
     return model
 
 
@@ -437,15 +654,28 @@ def note_resume_without_buffers(model: Any, folder: pathlib.Path, refill_steps: 
 
 
 def run_seed(job: dict[str, Any]) -> str:
-    """Train one seed to ``job["steps"]``, resuming from its checkpoint if there is one."""
+    """
+    Train one seed to ``job["steps"]``, resuming from its checkpoint if there is one; refused (with the pid of
+    the writer) while another process writes the same run.
+    """
+    folder, csv_path = run_paths(job["algo"], job["env"], job["seed"], job.get("tag", ""))
+    try:
+        with run_lock(lock_path(folder), folder.name):
+            return train_seed(job, folder, csv_path)
+    except RunLockedError as error:
+        print(error, flush=True)
+        return f"{job['algo']} seed {job['seed']} not started: {error}"
+
+
+def train_seed(job: dict[str, Any], folder: pathlib.Path, csv_path: pathlib.Path) -> str:
+    """:func:`run_seed` once the run's lock is held."""
     import torch as th
 
     th.set_num_threads(1)
     algo, env_id, seed = job["algo"], job["env"], job["seed"]
-    folder, csv_path = run_paths(algo, env_id, seed, job.get("tag", ""))
     csv_path.parent.mkdir(parents=True, exist_ok=True)
-    recover_checkpoint(folder)
-    if (folder / "model.zip").exists():
+    checkpoint = recover_checkpoint(folder)
+    if checkpoint is not None:
         record = json.loads(csv_path.with_suffix(".json").read_text())
         warn_if_settings_differ(record, job)
         # The evaluation schedule is part of the run: a resumed run keeps its own.
@@ -459,14 +689,14 @@ def run_seed(job: dict[str, Any]) -> str:
         # A model keeps its levels' squashed-critic loss only through its constructor's arguments: restore it.
         set_critic_losses(model, record.get("squashed_critic_loss"))
         set_hindsight_sampling(model, record.get("hindsight_sampling"))
-        elapsed = _drop_rows_after(csv_path, model.num_timesteps)
+        keep_checkpoint_rows(csv_path, checkpoint)
+        rows, elapsed = checkpoint.csv_rows, checkpoint.wall_seconds
     else:
         settings = apply_overrides(load_settings(algo, env_id, job.get("hyperparams")), job.get("overrides", []))
         env_kwargs = job.get("env_kwargs", {})
         model = make_model(algo, env_id, seed, settings, job.get("learner", "FastSAC"), env_kwargs)
-        elapsed = 0.0
-        with csv_path.open("w", newline="") as handle:
-            csv.writer(handle).writerow(CSV_FIELDS + TRAINING_FIELDS)
+        rows, elapsed = 0, 0.0
+        write_csv_atomic(csv_path, CSV_FIELDS + TRAINING_FIELDS, [])
         record = {
             **job,
             "command": command_of(job),
@@ -474,17 +704,20 @@ def run_seed(job: dict[str, Any]) -> str:
             "squashed_critic_loss": critic_losses(model),
             "hindsight_sampling": hindsight_sampling(model),
         }
-        csv_path.with_suffix(".json").write_text(json.dumps(record, default=str) + "\n")
+        write_atomic(csv_path.with_suffix(".json"), json.dumps(record, default=str) + "\n")
     while model.num_timesteps < job["steps"]:
         chunk = min(job["eval_every"], job["steps"] - model.num_timesteps)
         start = time.time()
         model.learn(chunk, reset_num_timesteps=False)
         elapsed += time.time() - start
         success, mean_return = evaluate(model, env_id, job["eval_episodes"], env_kwargs)
+        # The row goes in before the checkpoint that counts it: a kill in between drops it at the resume.
         with csv_path.open("a", newline="") as handle:
             row = [model.num_timesteps, success, mean_return, round(elapsed, 1)]
             csv.writer(handle).writerow(row + training_statistics(model))
-        save_checkpoint(model, folder)
+        rows += 1
+        crash_point("evaluation.row-written")
+        save_checkpoint(model, folder, rows, elapsed)
         print(
             f"{env_id} {algo} seed {seed}: {model.num_timesteps} steps, success {success:.2f}, "
             f"return {mean_return:.1f}, {elapsed / 60:.1f} min",
@@ -586,7 +819,7 @@ def record_target(record: dict[str, Any], steps: int, record_path: pathlib.Path)
     record["steps"] = steps
     # Runs recorded before FastSAC existed ran on SB3's SAC and recorded no learner.
     record["command"] = command_of({**record, "learner": record.get("learner", "SAC")})
-    record_path.write_text(json.dumps(record, default=str) + "\n")
+    write_atomic(record_path, json.dumps(record, default=str) + "\n")
 
 
 def command_of(job: dict[str, Any]) -> str:
@@ -627,16 +860,23 @@ def training_statistics(model: Any) -> list[float | str]:
     ]
 
 
-def _drop_rows_after(csv_path: pathlib.Path, steps: int) -> float:
-    """Keep the evaluations up to the checkpoint (a run killed between its evaluation and its save has one more);
-    return the wall-clock seconds trained so far. Rows from before :data:`TRAINING_FIELDS` existed keep those
-    columns empty."""
-    rows = [row for row in csv.DictReader(csv_path.open()) if int(float(row["steps"])) <= steps]
-    with csv_path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=CSV_FIELDS + TRAINING_FIELDS, restval="")
-        writer.writeheader()
-        writer.writerows(rows)
-    return float(rows[-1]["wall_seconds"]) if rows else 0.0
+def keep_checkpoint_rows(csv_path: pathlib.Path, checkpoint: Checkpoint) -> None:
+    """
+    Rewrite a resumed run's CSV (atomically) with the evaluation rows its checkpoint counts: a run killed between
+    an evaluation and its checkpoint has one more row, or part of one. Rows from before :data:`TRAINING_FIELDS`
+    existed keep those columns empty.
+
+    :param csv_path: the run's CSV
+    :param checkpoint: the checkpoint the run resumes from
+    """
+    with csv_path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))[: checkpoint.csv_rows]
+    if len(rows) < checkpoint.csv_rows:
+        raise ValueError(
+            f"{csv_path} has {len(rows)} evaluation rows, its checkpoint at {checkpoint.steps} steps counts "
+            f"{checkpoint.csv_rows}: the file was changed by hand. Restore it from git."
+        )
+    write_csv_atomic(csv_path, CSV_FIELDS + TRAINING_FIELDS, rows)
 
 
 def read_runs(env_id: str) -> dict[str, dict[int, list[dict[str, float]]]]:
@@ -1079,7 +1319,10 @@ def main() -> None:
         for seed in args.seeds
     ]
     print(json.dumps({key: str(value) for key, value in vars(args).items()}))
-    with multiprocessing.get_context("spawn").Pool(min(args.workers, len(jobs)), maxtasksperchild=1) as pool:
+    # Workers end with this process (a kill -9 of it too): none goes on writing beside a later resume.
+    context = multiprocessing.get_context("spawn")
+    workers = min(args.workers, len(jobs))
+    with context.Pool(workers, end_with_parent, (os.getpid(),), maxtasksperchild=1) as pool:
         for message in pool.imap_unordered(run_seed, jobs):
             print(message, flush=True)
 

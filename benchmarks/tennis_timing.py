@@ -3,7 +3,7 @@ When do subgoals end relative to the racket's contact with the ball? (The paper'
 
     python benchmarks/tennis_timing.py --runs hits_seed0 hac_seed0 --episodes 100
 
-Loads the named reproduction runs' models (``benchmarks/results/Tennis2D-v1/checkpoints/<run>/model.zip``), runs
+Loads the named reproduction runs' models (``benchmarks/results/Tennis2D-v1/checkpoints/<run>/``), runs
 deterministic episodes (ending at the subgoal budget, as in training) and records, for every episode in which the
 racket touches the ball, ``t_a - t_c``: the time each subgoal is due (HiTS: the step at which its timed subgoal
 is to be achieved, ``t + Δt``; HAC: the step at which the lower level hands control back) minus the step of the
@@ -121,9 +121,11 @@ def load_run(run: str) -> Any:
 
     :param run: its name, e.g. ``hits_seed0`` or ``hac_seed1``
     """
+    import reproduce
+
     from sb3_hits import HAC, HiTS
 
-    path = RESULTS / "checkpoints" / run / "model.zip"
+    path = reproduce.checkpoint_files(RESULTS / "checkpoints" / run) / "model.zip"
     if not path.exists():
         raise SystemExit(f"No model at {path}: train it with `benchmarks/reproduce.py run --env Tennis2D-v1`.")
     model_class = HiTS if run.startswith("hits") else HAC

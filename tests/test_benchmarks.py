@@ -191,19 +191,6 @@ def test_platforms_trace_lists_each_budgeted_subgoal_with_the_ball_when_it_was_d
     assert len(lines) == 4 + 4 and lines[4].startswith(f"| 0 | ({traced[0].subgoal[0]:.2f}, ")
 
 
-def test_a_checkpoint_swap_killed_between_its_renames_is_recovered(tmp_path: pathlib.Path) -> None:
-    folder = tmp_path / "hits_seed0"
-    previous = tmp_path / "hits_seed0.old"
-    previous.mkdir()
-    (previous / "model.zip").write_text("previous")
-    reproduce.recover_checkpoint(folder)
-    assert (folder / "model.zip").read_text() == "previous" and not previous.exists()
-    # A whole checkpoint is never replaced by an older one.
-    previous.mkdir()
-    reproduce.recover_checkpoint(folder)
-    assert (folder / "model.zip").read_text() == "previous" and previous.exists()
-
-
 def test_a_run_resumed_to_more_steps_records_the_new_command_with_its_original_settings(
     tmp_path: pathlib.Path,
 ) -> None:
@@ -290,7 +277,7 @@ def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_co
     job = gate_run_job(tmp_path, monkeypatch, "hits", 300, 150, "learner_kwargs.learning_starts=100")
     reproduce.run_seed(job)
     folder, csv_path = reproduce.run_paths("hits", "MomentumGate-v1", 0)
-    assert (folder / "model.zip").exists() and reproduce.buffer_path(folder).exists()
+    assert (reproduce.checkpoint_files(folder) / "model.zip").exists() and reproduce.buffer_path(folder).exists()
     # A run recorded before the training columns existed: its old rows keep them empty after the resume.
     lines = csv_path.read_text().splitlines()
     assert lines[0].split(",") == list(reproduce.CSV_FIELDS + reproduce.TRAINING_FIELDS)
