@@ -28,6 +28,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_hits import checks
 from sb3_hits.buffers import SAMPLING_OPTIONS, GoalFilterFn, HierarchicalReplayBuffer
 from sb3_hits.fast_sac import FastSAC
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
@@ -150,10 +151,20 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param seed: seed of all random number generators
     :param device: PyTorch device
     :param _init_setup_model: build the levels at construction
+
+    Every env step's observations and rewards are checked to be finite (a NaN would turn every parameter NaN);
+    ``model.check_finite = False`` skips the check (about 25 µs per env step: a tenth of a step without updates,
+    within the noise of a step whose levels train).
     """
 
     policy_aliases: ClassVar[dict[str, Any]] = {"MultiInputPolicy": "MultiInputPolicy"}
     _level_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # Each algorithm's arguments are checked against their annotations (int where int is meant) at the door.
+        if "__init__" in vars(cls):
+            cls.__init__ = checks.with_checked_arguments(cls.__init__, cls.__name__)  # type: ignore[method-assign]
 
     def __init__(
         self,
@@ -178,7 +189,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     ) -> None:
         super().__init__(
             policy,  # type: ignore[arg-type]
-            env,
+            checks.resolve_env(env),  # the ids of sb3_hits_envs work without importing it
             learning_rate=3e-4,  # each level has its own; see level_kwargs
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
@@ -217,6 +228,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self._step_locals: dict[str, Any] = {}
         self._episode_end_wrapped = np.zeros(0, dtype=bool)
         self._warned_direct_reset = False
+        self.check_finite = True
         if self.env is not None:
             check_goal_observation_space(self.observation_space)
             if self.subgoal_spec is None:
@@ -333,30 +345,55 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             if option in hierarchy:
                 buffer_kwargs[option] = bool(hierarchy[option])
         policy_class = resolve_level_policy(learner_class, self.policy_class, negative_critic)
-        spaces_env = DummyVecEnv([lambda: SpacesEnv(observation_space, action_space)])
-        try:
-            learner = learner_class(
+        owner = self._level_owner(level)
+        checks.check_learner_arguments({**kwargs, **hierarchy}, owner)
+
+        def build(learner_arguments: dict[str, Any]) -> OffPolicyAlgorithm:
+            return learner_class(
                 policy_class,
-                spaces_env,
+                DummyVecEnv([lambda: SpacesEnv(observation_space, action_space)]),
                 learning_starts=0,
                 replay_buffer_class=HierarchicalReplayBuffer,
                 replay_buffer_kwargs=buffer_kwargs,
                 device=self.device,
                 verbose=0,
                 seed=None,
-                **kwargs,
+                **learner_arguments,
             )
+
+        pristine = copy.deepcopy(kwargs)  # SB3 writes into policy_kwargs: the messages show what was given
+        try:
+            learner = build(kwargs)
         except TypeError as error:
+            if "unexpected keyword argument" not in str(error):
+                raise self._learner_error(error, level, pristine, build) from error
             raise TypeError(
                 f"Invalid keyword argument for level {level} ({learner_class.__name__}): {error}. Check "
                 "`learner_kwargs` / `level_kwargs` (hierarchy keys are "
                 f"{', '.join(HIERARCHY_LEVEL_KEYS)})."
             ) from error
+        except (AssertionError, ValueError) as error:
+            raise self._learner_error(error, level, pristine, build) from error
         learner._hierarchy_gradient_steps = float(hierarchy.get("gradient_steps", 1.0))  # type: ignore[attr-defined]
         learner._hierarchy_learning_starts = int(hierarchy.get("learning_starts", 0))  # type: ignore[attr-defined]
         learner._hierarchy_uniform_warmup = bool(hierarchy.get("uniform_warmup", True))  # type: ignore[attr-defined]
         learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
         return learner
+
+    def _level_owner(self, level: int) -> str:
+        """A level as messages name it: ``level 1 (high) of HiTS``."""
+        names = self._level_names
+        name = f" ({names[level]})" if level < len(names) else ""
+        return f"level {level}{name} of {type(self).__name__}"
+
+    def _learner_error(self, error: Exception, level: int, kwargs: dict[str, Any], build: Any) -> Exception:
+        """SB3 refused a level's arguments: name the one it refused (of those the user set, not the defaults)."""
+        given_keys = {**self.learner_kwargs, **self.level_kwargs[level]}.keys()
+        defaults = {key: value for key, value in kwargs.items() if key not in given_keys}
+        given = {key: value for key, value in kwargs.items() if key in given_keys}
+        return checks.learner_argument_error(
+            error, self._level_owner(level), given, lambda arguments: build({**defaults, **arguments})
+        )
 
     @property
     def levels(self) -> list[OffPolicyAlgorithm]:
@@ -438,9 +475,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         :param truncate_last_traj: kept for SB3's signature; buffers only ever hold complete episodes
         """
         buffers = load_from_pkl(path, self.verbose)
-        expected = {f"level_{level}" for level in range(self.n_levels)}
-        if not isinstance(buffers, dict) or set(buffers) != expected:
-            raise ValueError(f"{path} does not hold the replay buffers of a {self.n_levels}-level hierarchy.")
+        checks.check_loaded_buffers(buffers, self, path)
         for level, learner in enumerate(self.levels):
             buffer = buffers[f"level_{level}"]
             assert isinstance(buffer, HierarchicalReplayBuffer)
@@ -454,6 +489,40 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         assert isinstance(top_buffer, HierarchicalReplayBuffer)
         top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
         top_buffer.check_sampling_options()
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfHierarchical],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | str | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfHierarchical:
+        """
+        Load a model saved by :meth:`save` (SB3's ``load``), after checking that the file holds a whole model of
+        this algorithm; ``env`` may be a registered env id.
+
+        :param path: the zip file
+        :param env: the env to go on with (an env, a VecEnv or an env id), or ``None`` to only predict
+        :param device: PyTorch device
+        :param custom_objects: objects to use instead of the saved ones (SB3's)
+        :param print_system_info: print the saving and the current system's info
+        :param force_reset: reset the env before training
+        :param kwargs: attributes to change on the loaded model
+        """
+        checks.check_saved_hierarchy(path, checks.algorithm_of(cls), kwargs)
+        return super().load(  # type: ignore[return-value]
+            path,
+            env=checks.resolve_env(env),
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
 
     # ------------------------------------------------------------------ env
     @staticmethod
@@ -474,15 +543,34 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self._env_compute_reward = None
         if isinstance(env, DummyVecEnv):
             self._env_compute_reward = env.envs[0].unwrapped.compute_reward  # type: ignore[attr-defined]
+        if env is not None:
+            assert isinstance(self.observation_space, spaces.Dict)
+            checks.probe_compute_reward(self.compute_env_reward, self.observation_space)
 
     def compute_env_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
         """The env's vectorised ``compute_reward`` on a batch of goals."""
         compute_reward = getattr(self, "_env_compute_reward", None)
         if compute_reward is not None:
-            return np.asarray(compute_reward(achieved_goal, desired_goal, None), dtype=np.float32)
-        if self.env is None:
+            rewards = np.asarray(compute_reward(achieved_goal, desired_goal, None), dtype=np.float32)
+        elif self.env is None:
             raise RuntimeError("Rewards of hindsight goals need the env: call `set_env(env)` first.")
-        return np.asarray(self.env.env_method("compute_reward", achieved_goal, desired_goal, None, indices=[0])[0])
+        else:
+            rewards = self.env.env_method("compute_reward", achieved_goal, desired_goal, None, indices=[0])[0]
+        return checks.check_batch_rewards(rewards, len(achieved_goal), getattr(self, "check_finite", True))
+
+    def _step_env(self, actions: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """
+        Step the VecEnv; refuse non-finite observations and rewards unless ``check_finite`` is off.
+
+        :param actions: the env actions
+        :return: the VecEnv's observations, rewards, dones and infos
+        """
+        assert self.env is not None
+        new_obs, rewards, dones, infos = self.env.step(actions)
+        if getattr(self, "check_finite", True):
+            assert isinstance(new_obs, dict)
+            checks.check_finite_step(type(self).__name__, self.num_timesteps + 1, new_obs, rewards, infos)
+        return new_obs, rewards, dones, infos
 
     # ------------------------------------------------------------------ acting
     @staticmethod

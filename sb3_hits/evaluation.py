@@ -7,6 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_hits.checks import check_single_env
 from sb3_hits.common import HierarchicalAlgorithm
 
 
@@ -46,6 +47,7 @@ def evaluate_hierarchy(
         step, where an episode cut short by the budget would otherwise look better than one that ran to T)
     :return: ``{"success_rate", "mean_return", "returns", "lengths", "successes"}``
     """
+    check_single_env(env, "evaluate_hierarchy")
     returns, lengths, successes = [], [], []
     for episode in range(n_eval_episodes):
         observation, _ = env.reset(seed=None if seed is None else seed + episode)

@@ -189,6 +189,14 @@ class FastSAC(SAC):
             _init_setup_model=_init_setup_model,
         )
 
+    @classmethod
+    def load(cls, path: Any, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
+        """SB3's ``load``, after checking that ``path`` holds a whole single learner (not a HiTS or HAC model)."""
+        from sb3_hits.checks import check_saved_learner
+
+        check_saved_learner(path, cls.__name__)
+        return super().load(path, *args, **kwargs)
+
     def _excluded_save_params(self) -> list[str]:
         # Derived from the networks at setup, rebuilt on load.
         return [*super()._excluded_save_params(), "_critic_squashes", "_feature_keys"]

@@ -351,7 +351,7 @@ class HAC(HierarchicalAlgorithm):
         scaled = self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
         actions = self._env_actions(scaled)
         self._request_budget_episode_ends(rollout)
-        new_obs, rewards, dones, infos = self.env.step(actions)
+        new_obs, rewards, dones, infos = self._step_env(actions)
         episode_ends = dones.copy()
         assert isinstance(new_obs, dict)
         next_obs = self._terminal_observations(new_obs, dones, infos)

@@ -379,7 +379,7 @@ class HiTS(HierarchicalAlgorithm):
             for last_step_index in map(int, np.flatnonzero(rollout.time_left - 1.0 <= 0.0)):
                 if rollout.envs[last_step_index].subgoals_used >= self.subgoal_budget:
                     self._request_episode_end(last_step_index)
-        new_obs, rewards, dones, infos = self.env.step(actions)
+        new_obs, rewards, dones, infos = self._step_env(actions)
         assert isinstance(new_obs, dict)
         next_obs = self._terminal_observations(new_obs, dones, infos)
         episode_ends = dones.copy()
