@@ -27,12 +27,15 @@ the robot, which makes the next ball skid less at its first bounce and arrive ab
 unchanged) but the ball starts with the previous episode's last spin (0 in a new env's first episode).
 ``False`` gives the ball the drawn spin N(0, 5) as the spec describes.
 
-As in the original, the world is built once: ``reset`` moves the robot back to its initial pose at rest with
-the motors off and shoots the ball, while the joints keep their solver state (warm-start impulses). So an
-episode depends slightly on the ones before it, even for the same ``reset`` seed (and, with the original's spin,
-its ball does too); a new env's episodes are reproducible. Unlike ``Tennis2D-v1``, a ball leaving the field stays
-in the simulation (as in the original: it rolls on or falls off the ground's end) and its bounces are still
-counted; ``info["ball_out"]`` reports that its centre has left x ∈ [-1, 8] during the episode.
+As in the original, the world is kept between episodes: ``reset()`` moves the robot back to its initial pose at
+rest with the motors off and shoots the ball, while the joints keep their solver state (warm-start impulses), so
+an episode depends slightly on the ones before it (and, with the original's spin, its ball does too). This is
+how training runs (its resets take no seed). ``reset(seed=s)`` builds a new world instead, so that the same seed
+gives the same episode on any instance, as on a new env (whose first ball has no spin).
+
+Unlike ``Tennis2D-v1``, a ball leaving the field stays in the simulation (as in the original: it rolls on or falls
+off the ground's end) and its bounces are still counted; ``info["ball_out"]`` reports that its centre has left
+x ∈ [-1, 8] during the episode.
 
 Needs the ``box2d`` package (``pip install box2d``; part of the ``envs`` extra).
 """
@@ -74,6 +77,21 @@ class Tennis2DBox2DEnv(Tennis2DEnv):
         self.original_ball_spin = bool(original_ball_spin)
         self._ball_left_field = False
         super().__init__(render_mode=render_mode, n_substeps=1)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """
+        Start an episode: in the world of the episodes before (as the original did), or, given a seed, in a new one.
+
+        :param seed: seed of ``self.np_random``; also builds a new world, so that the episode is reproducible
+        :param options: unused
+        :return: observation dict and info
+        """
+        if seed is not None:
+            # Box2D's warm-start impulses and the ball's spin would carry over from the episodes before.
+            self._world = None
+        return super().reset(seed=seed, options=options)
 
     # ------------------------------------------------------------------ world
     def _build_space(self) -> None:

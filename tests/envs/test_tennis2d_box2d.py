@@ -72,8 +72,12 @@ def test_the_ball_keeps_the_previous_episodes_spin_as_in_the_original() -> None:
         env.step(_zero())
     last_spin = env._ball_state()[4]
     assert abs(last_spin) > 10.0  # rolling on the ground
-    observation, _ = env.reset(seed=2)
+    observation, _ = env.reset()  # as training resets: the world and the ball's spin carry over
     assert observation["observation"][10] == pytest.approx(last_spin / 5.0, rel=1e-6)
+    for _ in range(300):
+        env.step(_zero())
+    observation, _ = env.reset(seed=2)  # a seed gives a new world: the ball has not turned
+    assert observation["observation"][10] == 0.0
 
 
 def test_without_the_quirk_the_gun_spin_is_drawn_from_the_same_stream() -> None:
