@@ -557,7 +557,10 @@ def migrate_legacy_checkpoint(folder: pathlib.Path) -> Checkpoint | None:
         shutil.copy2(source / name, staging / name)
     if buffers is not None:
         buffers_folder(folder).mkdir(parents=True, exist_ok=True)
-        os.link(buffers, buffers_folder(folder) / f"{version}.pkl")
+        try:
+            os.link(buffers, buffers_folder(folder) / f"{version}.pkl")
+        except OSError:  # a file system without hard links
+            shutil.copy2(buffers, buffers_folder(folder) / f"{version}.pkl")
     staging.rename(folder / version)
     crash_point("migrate.version-renamed")
     wall_seconds = float(rows[-1]["wall_seconds"]) if rows else 0.0
@@ -973,7 +976,8 @@ def resume_notes(env_id: str) -> list[str]:
         "Resumed without their replay buffers (the model and RNG states kept, the buffers refilled from empty):",
     ]
     for note in notes:
-        resumes = sorted(parse_resume_line(line) for line in note.read_text().splitlines() if line.strip())
+        # A resume killed before its first checkpoint noted itself, and its next try does again: counted once.
+        resumes = sorted({parse_resume_line(line) for line in note.read_text().splitlines() if line.strip()})
         run = note.name.removesuffix(RESUME_NOTE_SUFFIX)
         lines.append(f"- `{run}` at {'; '.join(f'{step:,} steps{how}' for step, how in resumes)}")
     return lines

@@ -251,10 +251,10 @@ def check_finite_step(
     :param rewards: its rewards
     :param infos: its infos (terminal observations of envs that ended)
     """
-    terminal = any("terminal_observation" in info for info in infos)
+    episode_ended = any("terminal_observation" in info for info in infos)
     # The common case in few NumPy calls (their overhead is the cost): details are worked out for a message only.
     values = np.concatenate([*(np.ravel(value) for value in observations.values()), np.ravel(rewards)])
-    if not terminal and np.isfinite(values).all():
+    if not episode_ended and np.isfinite(values).all():
         return
     problems = []
     for key, values in observations.items():
