@@ -9,6 +9,7 @@ Checks at the door: bad input stops where it enters, with a message that names i
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import io
@@ -424,16 +425,9 @@ def resolve_env(env: Any) -> Any:
     if not isinstance(env, str):
         return env
     if env not in gym.registry:
-        try:
+        with contextlib.suppress(ImportError):
             import sb3_hits_envs  # noqa: F401
-        except ImportError:
-            pass
-    if env not in gym.registry:
-        raise ValueError(
-            f"env={env!r} is not a registered env id (and not one of sb3_hits_envs): pass an env instance or "
-            "import the package that registers it."
-        )
-    return gym.make(env)
+    return gym.make(env)  # an unknown id: Gymnasium's error names the closest registered one
 
 
 def check_single_env(env: Any, caller: str) -> None:

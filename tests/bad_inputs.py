@@ -283,8 +283,10 @@ CASES = [
          ValueError, "hac3.zip holds a 3-level HAC; n_levels=2 was asked"),
     Case("`HiTS.load(<a zip cut short>)`", load("HiTS", "truncated_zip"),
          ValueError, "truncated.zip is not a whole saved model (File is not a zip file): the file was cut short"),
-    Case("`HiTS.load(<zip>, env=\"NoSuchEnv-v0\")`", load("HiTS", "hits_zip", env="NoSuchEnv-v0"),
-         ValueError, "env='NoSuchEnv-v0' is not a registered env id"),
+    Case("`HiTS.load(<zip>, env=\"MomentumGate-v2\")` (an id not registered; sb3_hits_envs ids need no import)",
+         load("HiTS", "hits_zip", env="MomentumGate-v2"),
+         gym.error.Error, "Environment version `v2` for environment `MomentumGate` doesn't exist. It provides "
+         "versioned environments: [ `v1` ]"),
     Case("`HAC.load_replay_buffer(<HiTS buffers>)`", load_buffers(hac, "hits_buffers"),
          ValueError, "the buffer of level 0 stores HierarchicalReplayBuffer(observations achieved_goal (1,), "
          "desired_goal (1,), observation (2,), time_left (1,); actions (1,), timed goals), while level 0 of HAC"),
