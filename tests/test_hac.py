@@ -250,7 +250,9 @@ def test_critics_are_unsquashed_where_rewards_can_be_positive(tmp_path):
     from sb3_hits import HiTS
 
     small = dict(buffer_size=1000, batch_size=8, policy_kwargs=dict(net_arch=[8]))
-    hac = HAC("MultiInputPolicy", gym.make("BallInCup-v1"), top_reward="return", subgoal_budget=20, learner_kwargs=small)
+    hac = HAC(
+        "MultiInputPolicy", gym.make("BallInCup-v1"), top_reward="return", subgoal_budget=20, learner_kwargs=small
+    )
     assert isinstance(hac.level_0.critic.q_networks[0][-1], nn.LogSigmoid)
     assert not isinstance(hac.level_1.critic.q_networks[0][-1], nn.LogSigmoid)
     hits = HiTS(
