@@ -1,0 +1,739 @@
+"""
+A hierarchy level learner on JAX: SBX's SAC networks with FastSAC's update, many gradient steps per compiled call.
+
+Needs the ``jax`` extra (``pip install "sb3-hits[jax]"``: SBX and JAX). Importing this module before JAX sets
+``XLA_FLAGS`` to one XLA thread per process unless the variable is already set: runs that share a machine's cores
+then do not compete inside each process.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Read by XLA when its CPU backend starts (the first JAX computation), so this must come before any.
+SINGLE_THREAD_XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA_FLAGS)
+
+import time  # noqa: E402
+from collections import OrderedDict  # noqa: E402
+from collections.abc import Callable, Iterator, Mapping, Sequence  # noqa: E402
+from functools import partial  # noqa: E402
+from typing import Any, ClassVar, Literal, NamedTuple  # noqa: E402
+
+import flax.linen as nn  # noqa: E402
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import optax  # noqa: E402
+import torch as th  # noqa: E402
+from flax.training.train_state import TrainState  # noqa: E402
+from gymnasium import spaces  # noqa: E402
+from sbx import SAC as SbxSAC  # noqa: E402
+from sbx.common.distributions import TanhTransformedDistribution  # noqa: E402
+from sbx.sac.policies import SACPolicy as SbxSACPolicy  # noqa: E402
+from stable_baselines3.common.buffers import ReplayBuffer  # noqa: E402
+from stable_baselines3.common.noise import ActionNoise  # noqa: E402
+from stable_baselines3.common.type_aliases import GymEnv, Schedule  # noqa: E402
+from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN  # noqa: E402
+from tensorflow_probability.substrates import jax as tfp  # noqa: E402
+
+from sb3_hits.fast_sac import LOG_SQRT_2PI, SAMPLE_CHUNK, SATURATED_Q, SQUASHED_CRITIC_LOSSES, TANH_EPSILON  # noqa: E402
+from sb3_hits.policies import LogSigmoidCriticMixin  # noqa: E402
+
+# torch activation classes (as in SB3 policy_kwargs) and the flax functions computing the same.
+TORCH_ACTIVATIONS: dict[type[th.nn.Module], Callable[[jax.Array], jax.Array]] = {
+    th.nn.ReLU: nn.relu,
+    th.nn.Tanh: nn.tanh,
+    th.nn.ELU: nn.elu,
+    th.nn.SiLU: nn.silu,
+    th.nn.LeakyReLU: partial(nn.leaky_relu, negative_slope=0.01),
+}
+
+
+def jax_activation(activation_fn: Any) -> Callable[[jax.Array], jax.Array]:
+    """A flax activation function for SB3's ``activation_fn`` (a torch module class) or a JAX function as given."""
+    if isinstance(activation_fn, type) and issubclass(activation_fn, th.nn.Module):
+        if activation_fn not in TORCH_ACTIVATIONS:
+            names = ", ".join(f"nn.{cls.__name__}" for cls in TORCH_ACTIVATIONS)
+            raise ValueError(
+                f"activation_fn={activation_fn.__name__} has no JAX counterpart here: use one of {names} or pass a "
+                "JAX function such as flax.linen.relu."
+            )
+        return TORCH_ACTIVATIONS[activation_fn]
+    return activation_fn
+
+
+class GaussianActor(nn.Module):
+    """
+    SB3's SAC actor (``latent_pi``, ``mu``, ``log_std`` layers, log-std clamped to [-20, 2]) in flax.
+
+    Called, it returns SBX's tanh-squashed Gaussian (what SBX's policy samples from); :meth:`gaussian` gives the
+    mean and log-std that the update uses directly.
+
+    :param net_arch: hidden layer widths
+    :param action_dim: action size
+    :param activation_fn: hidden activation
+    """
+
+    net_arch: Sequence[int]
+    action_dim: int
+    activation_fn: Callable[[jax.Array], jax.Array] = nn.relu
+    log_std_min: float = LOG_STD_MIN
+    log_std_max: float = LOG_STD_MAX
+
+    def setup(self) -> None:
+        self.latent_pi = [nn.Dense(width) for width in self.net_arch]
+        self.mu = nn.Dense(self.action_dim)
+        self.log_std = nn.Dense(self.action_dim)
+
+    def gaussian(self, observations: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The Gaussian before the tanh: mean and clamped log-std, shape ``(batch, action_dim)`` each."""
+        features = observations.reshape((observations.shape[0], -1))
+        for layer in self.latent_pi:
+            features = self.activation_fn(layer(features))
+        return self.mu(features), jnp.clip(self.log_std(features), self.log_std_min, self.log_std_max)
+
+    def __call__(self, observations: jax.Array) -> TanhTransformedDistribution:
+        mean, log_std = self.gaussian(observations)
+        normal = tfp.distributions.MultivariateNormalDiag(loc=mean, scale_diag=jnp.exp(log_std))
+        return TanhTransformedDistribution(normal)
+
+    def get_std(self) -> jax.Array:
+        # SBX's policies call this (gSDE's exploration matrix); there is none here.
+        return jnp.array(0.0)
+
+
+class JaxSACPolicy(SbxSACPolicy):
+    """
+    SBX's SAC policy with :class:`GaussianActor` and SB3-style ``activation_fn`` (torch classes are translated).
+
+    The arguments are SBX's :class:`sbx.sac.policies.SACPolicy`'s.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: Any = nn.relu,
+        actor_class: type[nn.Module] = GaussianActor,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch=net_arch,
+            activation_fn=jax_activation(activation_fn),
+            actor_class=actor_class,
+            **kwargs,
+        )
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The update, as pure functions (the losses and their order are FastSAC's, see sb3_hits.fast_sac)
+# ---------------------------------------------------------------------------------------------------------------
+
+
+class SACStates(NamedTuple):
+    """What one gradient step changes: the actor's, the critics' (with targets) and the entropy coefficient's."""
+
+    actor: TrainState
+    critic: TrainState
+    ent_coef: TrainState
+
+
+class SACBatch(NamedTuple):
+    """One replay batch as arrays: observations flattened, rewards, dones and discounts of shape ``(batch, 1)``."""
+
+    observations: jax.Array
+    actions: jax.Array
+    next_observations: jax.Array
+    rewards: jax.Array
+    dones: jax.Array
+    discounts: jax.Array
+
+
+class UpdateSettings(NamedTuple):
+    """The constants of a learner's update (static: compiled into it)."""
+
+    tau: float
+    target_entropy: float
+    learn_ent_coef: bool
+    squashed_critic: bool
+    matching_gradient: bool
+    target_update_interval: int
+
+
+@jax.custom_vjp
+def log_sigmoid_matching(pre_squash: jax.Array) -> jax.Array:
+    """``log(sigmoid(x))``, its gradient the output's unchanged (as :class:`~sb3_hits.policies.LogSigmoidSquash`)."""
+    return jax.nn.log_sigmoid(pre_squash)
+
+
+def _matching_forward(pre_squash: jax.Array) -> tuple[jax.Array, None]:
+    return jax.nn.log_sigmoid(pre_squash), None
+
+
+def _matching_backward(_: None, output_gradient: jax.Array) -> tuple[jax.Array]:
+    return (output_gradient,)
+
+
+log_sigmoid_matching.defvjp(_matching_forward, _matching_backward)
+
+
+def actor_sample(
+    actor_def: GaussianActor, params: Any, observations: jax.Array, noise: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """
+    A reparametrised action and its log-probability with SB3's tanh correction (``FastSAC._actor_sample``).
+
+    :param actor_def: the actor module
+    :param params: its variables
+    :param observations: flat observations
+    :param noise: standard normal draws, shape ``(batch, action_dim)``
+    :return: actions in [-1, 1] and log-probabilities, shape ``(batch,)``
+    """
+    mean, log_std = actor_def.apply(params, observations, method="gaussian")
+    scale = jnp.exp(log_std)
+    gaussian = mean + noise * scale
+    actions = jnp.tanh(gaussian)
+    log_prob = (-((gaussian - mean) ** 2) / (2 * scale**2) - jnp.log(scale) - LOG_SQRT_2PI).sum(axis=1)
+    return actions, log_prob - jnp.log(1 - actions**2 + TANH_EPSILON).sum(axis=1)
+
+
+def q_values(
+    critic_def: nn.Module,
+    params: Any,
+    observations: jax.Array,
+    actions: jax.Array,
+    squash: Literal["none", "plain", "matching"],
+    dropout_key: jax.Array,
+) -> jax.Array:
+    """
+    Every critic's Q-values, shape ``(n_critics, batch, 1)``.
+
+    :param squash: ``"none"``; ``"plain"``: ``log(sigmoid(x))``; ``"matching"``: the same values with the matching
+        gradient
+    """
+    outputs = critic_def.apply(params, observations, actions, rngs={"dropout": dropout_key})
+    if squash == "plain":
+        return jax.nn.log_sigmoid(outputs)
+    if squash == "matching":
+        return log_sigmoid_matching(outputs)
+    return outputs
+
+
+def critic_targets(
+    states: SACStates,
+    batch: SACBatch,
+    ent_coef: jax.Array,
+    noise_next: jax.Array,
+    dropout_key: jax.Array,
+    settings: UpdateSettings,
+    actor_def: GaussianActor,
+    critic_def: nn.Module,
+) -> jax.Array:
+    """Soft TD targets ``r + (1 − done) γ (min target Q − α log π)``, aimed at 0 where the squash cannot reach them."""
+    next_actions, next_log_prob = actor_sample(actor_def, states.actor.params, batch.next_observations, noise_next)
+    squash = "plain" if settings.squashed_critic else "none"
+    next_q = q_values(
+        critic_def, states.critic.target_params, batch.next_observations, next_actions, squash, dropout_key
+    )
+    next_q = next_q.min(axis=0) - ent_coef * next_log_prob[:, None]
+    targets = batch.rewards + (1 - batch.dones) * batch.discounts * next_q
+    if settings.squashed_critic and settings.matching_gradient:
+        targets = jnp.minimum(targets, 0.0)
+    return jax.lax.stop_gradient(targets)
+
+
+def critic_loss(
+    params: Any,
+    batch: SACBatch,
+    targets: jax.Array,
+    dropout_key: jax.Array,
+    settings: UpdateSettings,
+    critic_def: nn.Module,
+) -> tuple[jax.Array, jax.Array]:
+    """Half the sum over critics of their mean squared errors; and the share of saturated Q-values (aux)."""
+    squash = "none"
+    if settings.squashed_critic:
+        squash = "matching" if settings.matching_gradient else "plain"
+    current_q = q_values(critic_def, params, batch.observations, batch.actions, squash, dropout_key)
+    saturated = jnp.mean(jax.lax.stop_gradient(current_q) > SATURATED_Q)
+    return 0.5 * ((current_q - targets[None]) ** 2).mean(axis=(1, 2)).sum(), saturated
+
+
+def actor_loss(
+    params: Any,
+    critic_params: Any,
+    observations: jax.Array,
+    ent_coef: jax.Array,
+    noise: jax.Array,
+    dropout_key: jax.Array,
+    settings: UpdateSettings,
+    actor_def: GaussianActor,
+    critic_def: nn.Module,
+) -> jax.Array:
+    """``mean(α log π − min Q)`` through the critics' plain squash (they are not trained by it)."""
+    actions, log_prob = actor_sample(actor_def, params, observations, noise)
+    squash = "plain" if settings.squashed_critic else "none"
+    critic_params = jax.lax.stop_gradient(critic_params)
+    min_q = q_values(critic_def, critic_params, observations, actions, squash, dropout_key).min(axis=0)
+    return (ent_coef * log_prob[:, None] - min_q).mean()
+
+
+def sac_update(
+    states: SACStates,
+    batch: SACBatch,
+    noise_pi: jax.Array,
+    noise_next: jax.Array,
+    dropout_key: jax.Array,
+    step_index: jax.Array,
+    settings: UpdateSettings,
+    actor_def: GaussianActor,
+    critic_def: nn.Module,
+) -> tuple[SACStates, dict[str, jax.Array]]:
+    """
+    One SAC gradient step in SB3's order: entropy coefficient, critics, actor, then the target critics.
+
+    :param noise_pi: standard normal draws of the batch's actions (``FastSAC``'s first draw)
+    :param noise_next: draws of the next actions (its second)
+    :param dropout_key: the critics' dropout key (unused without dropout)
+    :param step_index: index of the step in its ``train`` call (targets move every ``target_update_interval``)
+    :return: the new states and the step's logged values
+    """
+    _, log_prob = actor_sample(actor_def, states.actor.params, batch.observations, noise_pi)
+    log_prob = jax.lax.stop_gradient(log_prob)
+    metrics: dict[str, jax.Array] = {}
+    ent_coef_state = states.ent_coef
+    if settings.learn_ent_coef:
+        ent_coef = jnp.exp(ent_coef_state.params["log_ent_coef"])
+
+        def ent_coef_loss(params: Any) -> jax.Array:
+            return -(params["log_ent_coef"] * (log_prob + settings.target_entropy)).mean()
+
+        metrics["ent_coef_loss"], gradients = jax.value_and_grad(ent_coef_loss)(ent_coef_state.params)
+        ent_coef_state = ent_coef_state.apply_gradients(grads=gradients)
+    else:
+        ent_coef = jnp.asarray(ent_coef_state.apply_fn({"params": ent_coef_state.params}), dtype=jnp.float32)
+    metrics["ent_coef"] = ent_coef
+
+    target_key, current_key, actor_key = jax.random.split(dropout_key, 3)
+    targets = critic_targets(states, batch, ent_coef, noise_next, target_key, settings, actor_def, critic_def)
+    (metrics["critic_loss"], saturated), gradients = jax.value_and_grad(critic_loss, has_aux=True)(
+        states.critic.params, batch, targets, current_key, settings, critic_def
+    )
+    if settings.squashed_critic:
+        metrics["critic_saturated_fraction"] = saturated
+    critic_state = states.critic.apply_gradients(grads=gradients)
+
+    metrics["actor_loss"], gradients = jax.value_and_grad(actor_loss)(
+        states.actor.params,
+        critic_state.params,
+        batch.observations,
+        ent_coef,
+        noise_pi,
+        actor_key,
+        settings,
+        actor_def,
+        critic_def,
+    )
+    actor_state = states.actor.apply_gradients(grads=gradients)
+
+    moved = optax.incremental_update(critic_state.params, critic_state.target_params, settings.tau)
+    if settings.target_update_interval > 1:
+        update_now = step_index % settings.target_update_interval == 0
+        moved = jax.tree_util.tree_map(partial(jnp.where, update_now), moved, critic_state.target_params)
+    critic_state = critic_state.replace(target_params=moved)
+    return SACStates(actor_state, critic_state, ent_coef_state), metrics
+
+
+def train_chunk(
+    states: SACStates,
+    batches: SACBatch,
+    n_steps: jax.Array,
+    key: jax.Array,
+    first_index: jax.Array,
+    settings: UpdateSettings,
+    actor_def: GaussianActor,
+    critic_def: nn.Module,
+) -> tuple[SACStates, jax.Array, dict[str, jax.Array]]:
+    """
+    ``n_steps`` gradient steps on the first ``n_steps`` of stacked batches (leading axis: one batch per step).
+
+    The loop's length is an input, not a shape: every call with batches of the same size reuses one executable.
+
+    :param n_steps: steps to take, at most the number of stacked batches
+    :param key: the random key, split per step into the two action draws and the dropout key
+    :param first_index: the first step's index in its ``train`` call
+    :return: the new states, the next key and the logged values summed over the steps
+    """
+
+    def one_step(
+        step: jax.Array, carry: tuple[SACStates, jax.Array, dict[str, jax.Array]]
+    ) -> tuple[SACStates, jax.Array, dict[str, jax.Array]]:
+        step_states, step_key, sums = carry
+        batch = jax.tree_util.tree_map(lambda array: jax.lax.dynamic_index_in_dim(array, step, keepdims=False), batches)
+        step_key, pi_key, next_key, dropout_key = jax.random.split(step_key, 4)
+        noise_pi = jax.random.normal(pi_key, batch.actions.shape, dtype=batch.actions.dtype)
+        noise_next = jax.random.normal(next_key, batch.actions.shape, dtype=batch.actions.dtype)
+        step_states, metrics = sac_update(
+            step_states, batch, noise_pi, noise_next, dropout_key, first_index + step, settings, actor_def, critic_def
+        )
+        return step_states, step_key, jax.tree_util.tree_map(jnp.add, sums, metrics)
+
+    zeros = {name: jnp.zeros((), dtype=jnp.float32) for name in metric_names(settings)}
+    return jax.lax.fori_loop(0, n_steps, one_step, (states, key, zeros))
+
+
+def metric_names(settings: UpdateSettings) -> list[str]:
+    """The values :func:`sac_update` logs under these settings."""
+    names = ["ent_coef", "critic_loss", "actor_loss"]
+    if settings.learn_ent_coef:
+        names.append("ent_coef_loss")
+    if settings.squashed_critic:
+        names.append("critic_saturated_fraction")
+    return names
+
+
+def act(
+    params: Any, observations: jax.Array, key: jax.Array, deterministic: jax.Array, actor_def: GaussianActor
+) -> tuple[jax.Array, jax.Array]:
+    """Actions in [-1, 1]: ``tanh(mean)`` where ``deterministic``, else a sample; and the next key."""
+    key, noise_key = jax.random.split(key)
+    mean, log_std = actor_def.apply(params, observations, method="gaussian")
+    noise = jax.random.normal(noise_key, mean.shape, dtype=mean.dtype)
+    sampled = jnp.tanh(mean + noise * jnp.exp(log_std))
+    return jnp.where(deterministic[:, None], jnp.tanh(mean), sampled), key
+
+
+class CompiledCalls:
+    """Ahead-of-time compiled executables of one function, one per input shape, with the time spent compiling."""
+
+    def __init__(self, function: Callable[..., Any]) -> None:
+        self.function = jax.jit(function)
+        self.executables: dict[Any, Any] = {}
+        self.compile_seconds = 0.0
+
+    def __call__(self, shape_key: Any, *args: Any) -> Any:
+        executable = self.executables.get(shape_key)
+        if executable is None:
+            start = time.perf_counter()
+            executable = self.function.lower(*args).compile()
+            self.compile_seconds += time.perf_counter() - start
+            self.executables[shape_key] = executable
+        return executable(*args)
+
+
+class JaxParameters:
+    """
+    A learner's JAX state seen as a torch ``state_dict``, so that SB3's zip saves and loads it like a module.
+
+    Keys are the pytree paths (``actor.params['params']['mu']['kernel']``, ...), values CPU tensors.
+
+    :param learner: the learner whose states it reads and writes
+    """
+
+    def __init__(self, learner: JaxSAC) -> None:
+        self.learner = learner
+
+    def state_dict(self) -> OrderedDict[str, th.Tensor]:
+        leaves, _ = jax.tree_util.tree_flatten_with_path(self.learner._jax_state())
+        return OrderedDict(
+            (jax.tree_util.keystr(path), th.from_numpy(np.array(leaf, dtype=_stored_dtype(leaf))))
+            for path, leaf in leaves
+        )
+
+    def load_state_dict(self, state_dict: Mapping[str, th.Tensor], strict: bool = True) -> None:
+        current = self.learner._jax_state()
+        leaves, treedef = jax.tree_util.tree_flatten_with_path(current)
+        names = [jax.tree_util.keystr(path) for path, _ in leaves]
+        missing, unexpected = set(names) - set(state_dict), set(state_dict) - set(names)
+        if strict and (missing or unexpected):
+            raise ValueError(
+                f"The saved JAX state does not fit this learner (missing {sorted(missing)}, unexpected "
+                f"{sorted(unexpected)}): was it saved with other networks or entropy settings?"
+            )
+        new_leaves = []
+        for name, (_, leaf) in zip(names, leaves):
+            if name not in state_dict:
+                new_leaves.append(leaf)
+                continue
+            value = state_dict[name].numpy()
+            if value.shape != np.shape(leaf):
+                raise ValueError(f"Saved {name} has shape {value.shape}, the learner's {np.shape(leaf)}.")
+            new_leaves.append(jnp.asarray(value.astype(np.asarray(leaf).dtype)))
+        self.learner._set_jax_state(jax.tree_util.tree_unflatten(treedef, new_leaves))
+
+
+def _stored_dtype(leaf: Any) -> np.dtype:
+    """Unsigned keys are stored as int64 (torch has few unsigned types)."""
+    dtype = np.asarray(leaf).dtype
+    return np.dtype(np.int64) if np.issubdtype(dtype, np.unsignedinteger) else dtype
+
+
+class JaxSAC(SbxSAC):
+    """
+    Soft Actor-Critic on JAX for the hierarchies' levels: SBX's SAC (networks, policy, optimizers) with the
+    update of :class:`~sb3_hits.fast_sac.FastSAC` written as one compiled function.
+
+    - The losses and their order are FastSAC's (entropy coefficient, critics, actor, target update: SB3's), with
+      SB3's tanh correction of the log-probability; levels whose policy is a
+      :class:`~sb3_hits.policies.LogSigmoidCriticMixin` (rewards ≤ 0) get the log-sigmoid squashed critic with
+      ``squashed_critic_loss`` as FastSAC defines it. Tested equal to FastSAC's on a fixed batch.
+    - ``train(gradient_steps)`` draws up to 64 batches per buffer call and runs them in one compiled loop whose
+      length is an input, so calls of any length reuse one executable per batch size; the time spent compiling
+      is in :attr:`compile_seconds` and logged as ``train/compile_seconds``.
+    - Dict observations are concatenated in key order (as FastSAC's ``ConcatExtractor``); :meth:`act_numpy`
+      gives the hierarchies' rollouts actions from NumPy observations in one compiled call.
+    - Saved through SB3's zip as a ``state_dict`` (:class:`JaxParameters`: networks, targets, optimizer states,
+      entropy coefficient and random keys), also inside a hierarchy's zip.
+
+    The parameters are FastSAC's (SB3 SAC's), and SBX's ``qf_learning_rate`` (the critics' learning rate, default
+    ``learning_rate``). gSDE, ``policy_delay`` and ``param_resets`` are not supported.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[SbxSACPolicy]]] = {  # type: ignore[assignment]
+        "MlpPolicy": JaxSACPolicy,
+        "MultiInputPolicy": JaxSACPolicy,
+    }
+
+    def __init__(
+        self,
+        policy: str | type[SbxSACPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        qf_learning_rate: float | None = None,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        n_steps: int = 1,
+        ent_coef: str | float = "auto",
+        target_update_interval: int = 1,
+        target_entropy: Literal["auto"] | float = "auto",
+        use_sde: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: str | th.device = "auto",
+        squashed_critic_loss: Literal["matching", "mse"] = "matching",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if squashed_critic_loss not in SQUASHED_CRITIC_LOSSES:
+            raise ValueError(
+                f"squashed_critic_loss={squashed_critic_loss!r} is not one of {SQUASHED_CRITIC_LOSSES}: use "
+                "'matching' (gradient Q - y through the critic's squash) or 'mse' (the plain gradient)."
+            )
+        if use_sde:
+            raise ValueError("JaxSAC does not support gSDE (use_sde=True): use FastSAC (learner='torch') for it.")
+        if not (isinstance(target_update_interval, int) and target_update_interval >= 1):
+            raise ValueError(f"target_update_interval must be a positive int, got {target_update_interval!r}.")
+        self.squashed_critic_loss = squashed_critic_loss
+        self.target_update_interval = target_update_interval
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            qf_learning_rate=qf_learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            n_steps=n_steps,
+            ent_coef=ent_coef,
+            target_entropy=target_entropy,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            _init_setup_model=_init_setup_model,
+        )
+
+    # ------------------------------------------------------------------ construction
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        # SB3's entropy optimizer follows the learning-rate schedule: the same injectable Adam as the networks.
+        self.ent_coef_state = TrainState.create(
+            apply_fn=self.ent_coef.apply,
+            params=self.ent_coef_state.params,
+            tx=optax.inject_hyperparams(optax.adam)(learning_rate=self.lr_schedule(1)),
+        )
+        self.squashed_critic = issubclass(self.policy_class, LogSigmoidCriticMixin)
+        self.learn_ent_coef = isinstance(self.ent_coef_init, str) and self.ent_coef_init.startswith("auto")
+        if isinstance(self.observation_space, spaces.Dict):
+            self._observation_keys: list[str] | None = list(self.observation_space.spaces)
+        else:
+            self._observation_keys = None
+        # Unjitted module definitions (SBX replaces the policy's `apply` by jitted ones).
+        actor_def, critic_def = self.policy.actor.clone(), self.policy.qf.clone()
+        settings = UpdateSettings(
+            tau=float(self.tau),
+            target_entropy=float(self.target_entropy),
+            learn_ent_coef=self.learn_ent_coef,
+            squashed_critic=self.squashed_critic,
+            matching_gradient=self.squashed_critic_loss == "matching",
+            target_update_interval=self.target_update_interval,
+        )
+        self._train_calls = CompiledCalls(
+            partial(train_chunk, settings=settings, actor_def=actor_def, critic_def=critic_def)
+        )
+        self._act_calls = CompiledCalls(partial(act, actor_def=actor_def))
+
+    def _excluded_save_params(self) -> list[str]:
+        # The networks, optimizer states and keys go through `jax_parameters`; the rest is rebuilt at setup.
+        return [
+            *super()._excluded_save_params(),
+            "policy",
+            "actor",
+            "qf",
+            "ent_coef",
+            "ent_coef_state",
+            "key",
+            "_train_calls",
+            "_act_calls",
+            "_observation_keys",
+            "squashed_critic",
+            "learn_ent_coef",
+        ]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["jax_parameters"], []
+
+    @property
+    def jax_parameters(self) -> JaxParameters:
+        """The learner's JAX state with a torch module's ``state_dict`` / ``load_state_dict``."""
+        return JaxParameters(self)
+
+    def _jax_state(self) -> dict[str, Any]:
+        return {
+            "actor": self.policy.actor_state,
+            "critic": self.policy.qf_state,
+            "ent_coef": self.ent_coef_state,
+            "key": self.key,
+            "policy_key": self.policy.key,
+        }
+
+    def _set_jax_state(self, state: dict[str, Any]) -> None:
+        self.policy.actor_state, self.policy.qf_state = state["actor"], state["critic"]
+        self.ent_coef_state, self.key, self.policy.key = state["ent_coef"], state["key"], state["policy_key"]
+
+    @property
+    def compile_seconds(self) -> float:
+        """Seconds spent compiling the update and the action calls (once per input shape)."""
+        calls = [getattr(self, name, None) for name in ("_train_calls", "_act_calls")]
+        return sum(call.compile_seconds for call in calls if call is not None)
+
+    # ------------------------------------------------------------------ acting
+    def act_numpy(
+        self, observations: dict[str, np.ndarray] | np.ndarray, deterministic: np.ndarray | bool
+    ) -> np.ndarray:
+        """
+        The policy's actions for a batch of NumPy observations, in the squashed range [-1, 1].
+
+        :param observations: a Dict observation of arrays with a batch axis (or a flat array)
+        :param deterministic: per row (or for all), the mean action instead of a sample
+        :return: actions, shape ``(batch, action_dim)``
+        """
+        flat = self._flat_observations(observations)
+        mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (len(flat),))
+        actions, self.key = self._act_calls(flat.shape, self.policy.actor_state.params, flat, self.key, mask)
+        return np.asarray(actions)
+
+    def _flat_observations(self, observations: dict[str, Any] | np.ndarray) -> np.ndarray:
+        """Float32 observations, Dict entries concatenated in the space's key order."""
+        if self._observation_keys is None:
+            array = np.asarray(observations, dtype=np.float32)
+            return array.reshape(len(array), -1)
+        assert isinstance(observations, Mapping)
+        batch = len(observations[self._observation_keys[0]])
+        return np.concatenate(
+            [np.asarray(observations[key], dtype=np.float32).reshape(batch, -1) for key in self._observation_keys],
+            axis=1,
+        )
+
+    # ------------------------------------------------------------------ training
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self._set_learning_rates()
+        states = SACStates(self.policy.actor_state, self.policy.qf_state, self.ent_coef_state)
+        totals: dict[str, Any] = {}
+        for first, n_steps, batches in self._replay_chunks(gradient_steps, batch_size):
+            states, self.key, sums = self._train_calls(
+                batch_size, states, batches, np.int32(n_steps), self.key, np.int32(first)
+            )
+            totals = sums if not totals else jax.tree_util.tree_map(jnp.add, totals, sums)
+        self.policy.actor_state, self.policy.qf_state, self.ent_coef_state = states
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for name, total in jax.device_get(totals).items():
+            self.logger.record(f"train/{name}", float(total) / gradient_steps)
+        self.logger.record("train/compile_seconds", self.compile_seconds)
+
+    def _set_learning_rates(self) -> None:
+        """The schedule's learning rate into every optimizer (SBX's optimizers take it as a hyperparameter)."""
+        learning_rate = self.lr_schedule(self._current_progress_remaining)
+        self.logger.record("train/learning_rate", learning_rate)
+        critic_rate = self.initial_qf_learning_rate or learning_rate
+        for state, rate in (
+            (self.policy.actor_state, learning_rate),
+            (self.policy.qf_state, critic_rate),
+            (self.ent_coef_state, learning_rate),
+        ):
+            hyperparams = state.opt_state.hyperparams
+            hyperparams["learning_rate"] = jnp.asarray(rate, dtype=hyperparams["learning_rate"].dtype)
+
+    def _replay_chunks(self, gradient_steps: int, batch_size: int) -> Iterator[tuple[int, int, SACBatch]]:
+        """
+        Batches for up to 64 gradient steps per buffer call, stacked into arrays of 64 batches (the rows past the
+        drawn ones are never read): ``(first step, steps, batches)``.
+        """
+        assert self.replay_buffer is not None
+        for first in range(0, gradient_steps, SAMPLE_CHUNK):
+            n_batches = min(SAMPLE_CHUNK, gradient_steps - first)
+            # Every entry of a sample is drawn independently: one draw of n·B is n batches of B.
+            samples = self.replay_buffer.sample(n_batches * batch_size, env=self._vec_normalize_env)
+            discounts = (
+                samples.discounts if samples.discounts is not None else th.full_like(samples.rewards, self.gamma)
+            )
+            arrays = (
+                self._flat_observations(_as_numpy(samples.observations)),
+                samples.actions.numpy(),
+                self._flat_observations(_as_numpy(samples.next_observations)),
+                samples.rewards.numpy(),
+                samples.dones.numpy(),
+                discounts.numpy(),
+            )
+            yield first, n_batches, SACBatch(*(stacked_chunk(array, n_batches, batch_size) for array in arrays))
+
+
+def stacked_chunk(array: np.ndarray, n_batches: int, batch_size: int) -> np.ndarray:
+    """``n_batches · batch_size`` rows as the first of ``SAMPLE_CHUNK`` float32 batches, shape ``(64, batch, dim)``."""
+    chunk = np.empty((SAMPLE_CHUNK, batch_size, array.shape[-1]), dtype=np.float32)
+    chunk[:n_batches] = array.reshape(n_batches, batch_size, -1)
+    return chunk
+
+
+def _as_numpy(observations: dict[str, th.Tensor] | th.Tensor) -> dict[str, np.ndarray] | np.ndarray:
+    if isinstance(observations, dict):
+        return {key: value.numpy() for key, value in observations.items()}
+    return observations.numpy()
+
+
+__all__ = ["SINGLE_THREAD_XLA_FLAGS", "GaussianActor", "JaxParameters", "JaxSAC", "JaxSACPolicy", "sac_update"]
