@@ -53,6 +53,30 @@ ROLLOUT_LOOP_KEYS = {
     "use_sde_at_warmup": "before `learning_starts` a level acts as its `uniform_warmup` says",
 }
 
+# `learner=` of the hierarchies: the class of every level whose class is not given.
+LEARNERS = ("torch", "jax")
+
+
+def learner_class_named(learner: str) -> type[OffPolicyAlgorithm]:
+    """
+    The level learner class a hierarchy's ``learner`` names: ``"torch"`` (:class:`~sb3_hits.fast_sac.FastSAC`) or
+    ``"jax"`` (:class:`~sb3_hits.jax_sac.JaxSAC`, needs the ``jax`` extra).
+
+    :param learner: ``"torch"`` or ``"jax"``
+    """
+    if learner == "torch":
+        return FastSAC
+    if learner == "jax":
+        try:
+            from sb3_hits.jax_sac import JaxSAC
+        except ImportError as error:
+            raise ImportError(
+                f'learner="jax" needs JAX and SBX, which are not installed ({error}): pip install "sb3-hits[jax]".'
+            ) from error
+        return JaxSAC
+    raise ValueError(f"learner={learner!r} is not one of {LEARNERS}: 'torch' (FastSAC) or 'jax' (JaxSAC).")
+
+
 DEFAULT_LEVEL_KWARGS: dict[str, Any] = {
     "learning_rate": 3e-4,
     "buffer_size": 1_000_000,
@@ -125,7 +149,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param env: the env (goal-based Gymnasium env, env id or VecEnv)
     :param n_levels: number of levels
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
-    :param level_classes: per level (lowest first), the SB3 off-policy class; default ``FastSAC`` everywhere
+    :param level_classes: per level (lowest first), the SB3 off-policy class; ``None`` (or a ``None`` entry): the
+        class ``learner`` names
     :param level_kwargs: per level (lowest first), keyword arguments of its learner (``learning_rate``,
         ``buffer_size``, ``batch_size``, ``tau``, ``gamma``, ``ent_coef``, ``target_entropy``, ``policy_kwargs``,
         ...) plus the hierarchy's own ``gradient_steps`` (per env step, may be fractional), ``learning_starts``
@@ -137,6 +162,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         as the original's higher levels; testing penalties then weigh less; default False) and, for timed goals,
         ``fractional_time_left`` (relabeled times left ``n - U(0, 1)``; default False)
     :param learner_kwargs: keyword arguments shared by every level (overridden by ``level_kwargs``)
+    :param learner: the learner of the levels whose class is not given: ``"torch"``
+        (:class:`~sb3_hits.fast_sac.FastSAC`) or ``"jax"`` (:class:`~sb3_hits.jax_sac.JaxSAC`, needs
+        ``pip install "sb3-hits[jax]"``)
     :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
         trains after every finished episode
     :param max_episode_steps: T, the env's time limit (default: read from the env's registration)
@@ -161,9 +189,10 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         env: GymEnv | str | None,
         n_levels: int,
         subgoal_spec: SubgoalSpec | None = None,
-        level_classes: list[type[OffPolicyAlgorithm]] | None = None,
+        level_classes: list[type[OffPolicyAlgorithm] | None] | None = None,
         level_kwargs: list[dict[str, Any] | None] | None = None,
         learner_kwargs: dict[str, Any] | None = None,
+        learner: str = "torch",
         train_freq: int | tuple[int, str] | None = None,
         max_episode_steps: int | None = None,
         testing_fraction: float = 0.3,
@@ -191,7 +220,10 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         if n_levels < 2:
             raise ValueError(f"A hierarchy needs at least 2 levels, got n_levels={n_levels}.")
         self.n_levels = n_levels
-        self.level_classes = list(level_classes) if level_classes is not None else [FastSAC] * n_levels
+        self.learner = learner
+        default_class = learner_class_named(learner)
+        classes = list(level_classes) if level_classes is not None else [None] * n_levels
+        self.level_classes = [level_class or default_class for level_class in classes]
         self.level_kwargs = [dict(kwargs or {}) for kwargs in (level_kwargs or [None] * n_levels)]
         if len(self.level_classes) != n_levels or len(self.level_kwargs) != n_levels:
             raise ValueError(
@@ -514,6 +546,29 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         # Models saved before the option have no attribute: they warmed up uniformly.
         if explore and warming_up and getattr(learner, "_hierarchy_uniform_warmup", True):
             return self._rng.uniform(-1.0, 1.0, size=(n_actions, action_dim)).astype(np.float32)
+        act_numpy = getattr(learner, "act_numpy", None)
+        if act_numpy is not None:  # a learner that does not compute with torch (the JAX learner): NumPy in and out
+            actions = np.array(act_numpy(observation, deterministic_mask), dtype=np.float32).reshape(n_actions, -1)
+        else:
+            actions = self._torch_level_actions(learner, observation, deterministic_mask, action_dim)
+        if explore:
+            stochastic_rows = ~deterministic_mask
+            if learner.action_noise is not None and stochastic_rows.any():
+                actions[stochastic_rows] = np.clip(actions[stochastic_rows] + learner.action_noise(), -1.0, 1.0)
+            random_rows = stochastic_rows & (self._rng.uniform(size=n_actions) < self.random_action_fraction)
+            if random_rows.any():
+                actions[random_rows] = self._rng.uniform(-1.0, 1.0, size=(int(random_rows.sum()), action_dim))
+        return actions
+
+    def _torch_level_actions(
+        self,
+        learner: OffPolicyAlgorithm,
+        observation: dict[str, np.ndarray],
+        deterministic_mask: np.ndarray,
+        action_dim: int,
+    ) -> np.ndarray:
+        """A torch learner's actions: FastSAC's ``act`` or the policy's ``_predict``, once per mode present."""
+        n_actions = len(deterministic_mask)
         actions = np.empty((n_actions, action_dim), dtype=np.float32)
         with th.no_grad():
             tensor_obs = obs_to_tensor(observation, self.device)
@@ -527,13 +582,6 @@ class HierarchicalAlgorithm(BaseAlgorithm):
                 else:
                     level_actions = learner.policy._predict(rows_obs, deterministic=mode)
                 actions[rows] = level_actions.cpu().numpy().reshape(len(rows), -1)
-        if explore:
-            stochastic_rows = ~deterministic_mask
-            if learner.action_noise is not None and stochastic_rows.any():
-                actions[stochastic_rows] = np.clip(actions[stochastic_rows] + learner.action_noise(), -1.0, 1.0)
-            random_rows = stochastic_rows & (self._rng.uniform(size=n_actions) < self.random_action_fraction)
-            if random_rows.any():
-                actions[random_rows] = self._rng.uniform(-1.0, 1.0, size=(int(random_rows.sum()), action_dim))
         return actions
 
     def _batch_observation(self, observation: Any) -> tuple[dict[str, np.ndarray], bool]:

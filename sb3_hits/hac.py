@@ -70,9 +70,13 @@ class HAC(HierarchicalAlgorithm):
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
     :param time_in_subgoal: HAC+time: the last entry of ``observation["observation"]`` must be the episode time
         ``2·step/T − 1``; it joins the subgoal, achieved only within one step of the desired time
-    :param level_classes: SB3 off-policy class per level (lowest first); default ``FastSAC``
+    :param level_classes: SB3 off-policy class per level (lowest first); default (or a ``None`` entry): the class
+        ``learner`` names
     :param level_kwargs: learner keyword arguments per level (lowest first); see :class:`HierarchicalAlgorithm`
     :param learner_kwargs: keyword arguments shared by every level
+    :param learner: the levels' learner where ``level_classes`` does not give one: ``"torch"``
+        (:class:`~sb3_hits.fast_sac.FastSAC`) or ``"jax"`` (:class:`~sb3_hits.jax_sac.JaxSAC`, needs
+        ``pip install "sb3-hits[jax]"``)
     :param testing_penalty: reward of a missed tested subgoal (default: ``-max_actions`` of the level below)
     :param top_reward: ``"goal"``: 0 when the env goal is reached, else −1 (Levy's HAC); ``"summed"``: the env
         rewards summed over the top level's action minus ``subgoal_cost`` (paper Eq. 4, for envs that maximise a
@@ -102,9 +106,10 @@ class HAC(HierarchicalAlgorithm):
         max_actions: int | list[int] | None = None,
         subgoal_spec: SubgoalSpec | None = None,
         time_in_subgoal: bool = False,
-        level_classes: list[type[OffPolicyAlgorithm]] | None = None,
+        level_classes: list[type[OffPolicyAlgorithm] | None] | None = None,
         level_kwargs: list[dict[str, Any] | None] | None = None,
         learner_kwargs: dict[str, Any] | None = None,
+        learner: str = "torch",
         testing_penalty: float | None = None,
         top_reward: Literal["goal", "summed"] = "goal",
         subgoal_cost: float = 1.0,
@@ -128,6 +133,7 @@ class HAC(HierarchicalAlgorithm):
             level_classes=level_classes,
             level_kwargs=level_kwargs,
             learner_kwargs=learner_kwargs,
+            learner=learner,
             train_freq=train_freq,
             max_episode_steps=max_episode_steps,
             testing_fraction=testing_fraction,

@@ -14,7 +14,6 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, stack_observations
 from sb3_hits.common import HierarchicalAlgorithm, RolloutStats
-from sb3_hits.fast_sac import FastSAC
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits.wrappers import timed_goal_observation, timed_goal_observation_space
 
@@ -75,8 +74,9 @@ class HiTS(HierarchicalAlgorithm):
     :param delta_t_max: Δt_max (default: T / subgoal_budget)
     :param delta_t_min: Δt_min, the shortest Δt the higher level may choose
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
-    :param high_class: SB3 off-policy class of the higher level (default ``FastSAC``; SAC, TD3, TQC, ...)
-    :param low_class: SB3 off-policy class of the lower level (default ``FastSAC``)
+    :param high_class: SB3 off-policy class of the higher level (default: the class ``learner`` names; SAC, TD3,
+        TQC, ...)
+    :param low_class: SB3 off-policy class of the lower level (default: the class ``learner`` names)
     :param high_kwargs: keyword arguments of the higher level's learner, plus ``gradient_steps``,
         ``learning_starts``, ``uniform_warmup``, ``n_sampled_goal``, ``goal_selection_strategy``, ``future_pairs``,
         ``stored_copies`` (``True``: replay batches drawn as the original's buffer held them, with ``min(k, m)``
@@ -85,6 +85,9 @@ class HiTS(HierarchicalAlgorithm):
         ``n - U(0, 1)``, as in the original; ``future_pairs=True`` and this together give the original's hindsight
         distribution at this level, both off by default: see the README)
     :param learner_kwargs: keyword arguments shared by both levels
+    :param learner: the levels' learner where ``low_class`` / ``high_class`` are not given: ``"torch"``
+        (:class:`~sb3_hits.fast_sac.FastSAC`) or ``"jax"`` (:class:`~sb3_hits.jax_sac.JaxSAC`, needs
+        ``pip install "sb3-hits[jax]"``)
     :param high_reward: ``"released"``: ``(0 if the env goal is achieved at the segment's end else -1) − w·Δt/Δt_max``
         (the form the paper's numbers were produced with); ``"summed"``: the env rewards summed over the segment
         minus ``subgoal_cost`` (paper Eq. 4)
@@ -125,6 +128,7 @@ class HiTS(HierarchicalAlgorithm):
         high_kwargs: dict[str, Any] | None = None,
         low_kwargs: dict[str, Any] | None = None,
         learner_kwargs: dict[str, Any] | None = None,
+        learner: str = "torch",
         high_reward: RewardForm = "released",
         delta_t_cost: float = 0.0,
         subgoal_cost: float = 1.0,
@@ -149,9 +153,10 @@ class HiTS(HierarchicalAlgorithm):
             env,
             n_levels=2,
             subgoal_spec=subgoal_spec,
-            level_classes=[low_class or FastSAC, high_class or FastSAC],
+            level_classes=[low_class, high_class],
             level_kwargs=[low_kwargs, high_kwargs],
             learner_kwargs=learner_kwargs,
+            learner=learner,
             train_freq=train_freq,
             max_episode_steps=max_episode_steps,
             testing_fraction=testing_fraction,
