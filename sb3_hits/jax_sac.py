@@ -583,8 +583,10 @@ class JaxSAC(SbxSAC):
         else:
             self._observation_keys = None
         # Unjitted module definitions (SBX replaces the policy's `apply` by jitted ones).
-        actor_def, critic_def = self.policy.actor.clone(), self.policy.qf.clone()
-        settings = UpdateSettings(
+        # Strongly typed leaves: a loaded state (never weakly typed) then fits the executables compiled before.
+        self._set_jax_state(jax.tree_util.tree_map(lambda leaf: jnp.array(leaf, dtype=jnp.asarray(leaf).dtype), self._jax_state()))
+        self._actor_def, self._critic_def = self.policy.actor.clone(), self.policy.qf.clone()
+        self._update_settings = UpdateSettings(
             tau=float(self.tau),
             target_entropy=float(self.target_entropy),
             learn_ent_coef=self.learn_ent_coef,
@@ -593,9 +595,9 @@ class JaxSAC(SbxSAC):
             target_update_interval=self.target_update_interval,
         )
         self._train_calls = CompiledCalls(
-            partial(train_chunk, settings=settings, actor_def=actor_def, critic_def=critic_def)
+            partial(train_chunk, settings=self._update_settings, actor_def=self._actor_def, critic_def=self._critic_def)
         )
-        self._act_calls = CompiledCalls(partial(act, actor_def=actor_def))
+        self._act_calls = CompiledCalls(partial(act, actor_def=self._actor_def))
 
     def _excluded_save_params(self) -> list[str]:
         # The networks, optimizer states and keys go through `jax_parameters`; the rest is rebuilt at setup.
@@ -609,6 +611,9 @@ class JaxSAC(SbxSAC):
             "key",
             "_train_calls",
             "_act_calls",
+            "_actor_def",
+            "_critic_def",
+            "_update_settings",
             "_observation_keys",
             "squashed_critic",
             "learn_ent_coef",
