@@ -15,9 +15,10 @@ in ``benchmarks/checkpoints/`` (not in git), so a run resumed on a fresh clone g
 hierarchy's trained levels refill them for their ``learning_starts`` steps before they train again) and says so
 in ``<run>.resumes.txt``. Hyperparameters come from the rl-zoo files in ``sb3_hits/hyperparams/``
 (``--hyperparams`` to choose another file). New runs train every level with :class:`~sb3_hits.FastSAC`
-(``--learner SAC`` for SB3's own; ``--tag`` names such a variant ``<algo>-<tag>_seed<k>``); ``--set KEY=VALUE``
-overrides one hyperparameter of the file (dotted keys reach nested ones: ``--set learner_kwargs.batch_size=256``)
-and needs a ``--tag``. Overrides, ``--learner`` and ``--hyperparams`` shape new runs only: a resumed run goes on
+(``--learner SAC`` for SB3's own, ``--learner jax`` for :class:`~sb3_hits.jax_sac.JaxSAC`; ``--tag`` names such a
+variant ``<algo>-<tag>_seed<k>``); ``--set KEY=VALUE`` overrides one hyperparameter of the file (dotted keys
+reach nested ones: ``--set learner_kwargs.batch_size=256``) and needs a ``--tag``. Overrides, ``--learner`` and
+``--hyperparams`` shape new runs only: a resumed run goes on
 with the settings saved in its model (and says so if the command asks for others). ``report`` reads every run's
 CSV under ``benchmarks/results/<env>/`` and writes a learning-curve plot (mean ± std over seeds, ``curves.png``),
 each seed's curve (``seeds.png``, the paper's Fig. S2), each hierarchy seed's training subgoal achievement rate
@@ -34,6 +35,7 @@ import copy
 import csv
 import json
 import multiprocessing
+import os
 import pathlib
 import pickle
 import random
@@ -56,6 +58,10 @@ RESULTS = ROOT / "benchmarks" / "results"
 # resume; replay buffers (hundreds of MB at the paper's sizes) stay on this machine only.
 CHECKPOINTS = ROOT / "benchmarks" / "checkpoints"
 HYPERPARAMS = ROOT / "sb3_hits" / "hyperparams"
+# `--learner`: FastSAC (the default), SB3's SAC, or JaxSAC (the `jax` extra).
+LEARNER_NAMES = ("FastSAC", "SAC", "jax")
+# Where JAX keeps compiled updates between runs (a seed or a resume then skips the compilation).
+JAX_CACHE = CHECKPOINTS / "jax_cache"
 # Envs whose objective is the return (the paper's Drawbridge and Ball in cup); the others report success.
 RETURN_ENVS = ("Drawbridge-v1", "BallInCup-v1")
 CSV_FIELDS = ("steps", "success_rate", "mean_return", "wall_seconds")
@@ -235,7 +241,7 @@ def make_model(
     env_kwargs: dict[str, Any] | None = None,
 ) -> Any:
     """
-    Build a fresh model (SAC+HER for ``sac``) whose levels are ``learner`` (FastSAC or SB3's SAC).
+    Build a fresh model (SAC+HER for ``sac``) whose levels are ``learner`` (FastSAC, SB3's SAC or ``jax``: JaxSAC).
 
     :param env_kwargs: keyword arguments of the env's constructor (e.g. ``original_platform1_velocity``)
     """
@@ -253,15 +259,14 @@ def make_model(
         return HAC("MultiInputPolicy", env, seed=seed, level_classes=level_classes, **settings)
     if algo == "sac":
         import gymnasium as gym
-        from stable_baselines3.sac.policies import MultiInputPolicy
 
-        from sb3_hits.policies import negative_critic_policy
+        from sb3_hits.policies import resolve_level_policy
 
         # SB3's HER buffer cannot sample before the first episode ends.
         episode_length = gym.spec(env_id).max_episode_steps or 0
         settings = {**settings, "learning_starts": max(settings.get("learning_starts", 100), episode_length)}
         # The baseline's rewards are <= 0 too: the same log-sigmoid critic as the hierarchies (SPEC §1.4).
-        policy = negative_critic_policy(MultiInputPolicy)
+        policy = resolve_level_policy(learner_class, "MultiInputPolicy", negative_critic=True)
         return learner_class(policy, env, seed=seed, replay_buffer_class=HerReplayBuffer, **settings)
     raise ValueError(f"Unknown algo {algo!r}: use hits, hac, hac_time or sac.")
 
@@ -323,11 +328,14 @@ def resume_note_path(folder: pathlib.Path) -> pathlib.Path:
 
 
 def learner_class_named(name: str) -> type[OffPolicyAlgorithm]:
-    """The levels' learner (SAC+HER's class): ``FastSAC`` or SB3's ``SAC``."""
+    """The levels' learner (SAC+HER's class): ``FastSAC``, SB3's ``SAC`` or ``jax`` (JaxSAC, the ``jax`` extra)."""
     from stable_baselines3 import SAC
 
     from sb3_hits import FastSAC
+    from sb3_hits.common import learner_class_named as hierarchy_learner
 
+    if name == "jax":
+        return hierarchy_learner("jax")
     classes: dict[str, type[OffPolicyAlgorithm]] = {"FastSAC": FastSAC, "SAC": SAC}
     return classes[name]
 
@@ -441,6 +449,7 @@ def run_seed(job: dict[str, Any]) -> str:
     import torch as th
 
     th.set_num_threads(1)
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(JAX_CACHE))  # read when JAX is first imported
     algo, env_id, seed = job["algo"], job["env"], job["seed"]
     folder, csv_path = run_paths(algo, env_id, seed, job.get("tag", ""))
     csv_path.parent.mkdir(parents=True, exist_ok=True)
@@ -1012,7 +1021,10 @@ def main() -> None:
     run.add_argument("--workers", type=int, default=2)
     run.add_argument("--hyperparams", type=pathlib.Path, default=None)
     run.add_argument(
-        "--learner", choices=["FastSAC", "SAC"], default="FastSAC", help="every level's learner (new runs only)"
+        "--learner",
+        choices=LEARNER_NAMES,
+        default="FastSAC",
+        help="every level's learner (new runs only): FastSAC, SB3's SAC or jax (JaxSAC, pip install 'sb3-hits[jax]')",
     )
     run.add_argument("--tag", default="", help="name suffix: runs are <algo>-<tag>_seed<k>")
     run.add_argument(

@@ -468,6 +468,11 @@ class JaxParameters:
         self.learner._set_jax_state(jax.tree_util.tree_unflatten(treedef, new_leaves))
 
 
+def strongly_typed(leaf: Any) -> jax.Array:
+    """A leaf as a JAX array of its own dtype, not weakly typed (as Python scalars become)."""
+    return jnp.array(leaf, dtype=jnp.asarray(leaf).dtype)
+
+
 def _stored_dtype(leaf: Any) -> np.dtype:
     """Unsigned keys are stored as int64 (torch has few unsigned types)."""
     dtype = np.asarray(leaf).dtype
@@ -530,11 +535,6 @@ class JaxSAC(SbxSAC):
         squashed_critic_loss: Literal["matching", "mse"] = "matching",
         _init_setup_model: bool = True,
     ) -> None:
-        if squashed_critic_loss not in SQUASHED_CRITIC_LOSSES:
-            raise ValueError(
-                f"squashed_critic_loss={squashed_critic_loss!r} is not one of {SQUASHED_CRITIC_LOSSES}: use "
-                "'matching' (gradient Q - y through the critic's squash) or 'mse' (the plain gradient)."
-            )
         if use_sde:
             raise ValueError("JaxSAC does not support gSDE (use_sde=True): use FastSAC (learner='torch') for it.")
         if not (isinstance(target_update_interval, int) and target_update_interval >= 1):
@@ -582,10 +582,15 @@ class JaxSAC(SbxSAC):
             self._observation_keys: list[str] | None = list(self.observation_space.spaces)
         else:
             self._observation_keys = None
-        # Unjitted module definitions (SBX replaces the policy's `apply` by jitted ones).
         # Strongly typed leaves: a loaded state (never weakly typed) then fits the executables compiled before.
-        self._set_jax_state(jax.tree_util.tree_map(lambda leaf: jnp.array(leaf, dtype=jnp.asarray(leaf).dtype), self._jax_state()))
+        self._set_jax_state(jax.tree_util.tree_map(strongly_typed, self._jax_state()))
+        # Unjitted module definitions (SBX replaces the policy's `apply` by jitted ones).
         self._actor_def, self._critic_def = self.policy.actor.clone(), self.policy.qf.clone()
+        self._act_calls = CompiledCalls(partial(act, actor_def=self._actor_def))
+        self._build_update()
+
+    def _build_update(self) -> None:
+        """The update's constants and its compiled calls (rebuilt when ``squashed_critic_loss`` changes)."""
         self._update_settings = UpdateSettings(
             tau=float(self.tau),
             target_entropy=float(self.target_entropy),
@@ -594,10 +599,30 @@ class JaxSAC(SbxSAC):
             matching_gradient=self.squashed_critic_loss == "matching",
             target_update_interval=self.target_update_interval,
         )
-        self._train_calls = CompiledCalls(
-            partial(train_chunk, settings=self._update_settings, actor_def=self._actor_def, critic_def=self._critic_def)
+        update = partial(
+            train_chunk, settings=self._update_settings, actor_def=self._actor_def, critic_def=self._critic_def
         )
-        self._act_calls = CompiledCalls(partial(act, actor_def=self._actor_def))
+        previous = getattr(self, "_train_calls", None)
+        self._train_calls = CompiledCalls(update)
+        if previous is not None:  # the time spent on the replaced executables still counts
+            self._train_calls.compile_seconds = previous.compile_seconds
+
+    @property
+    def squashed_critic_loss(self) -> Literal["matching", "mse"]:
+        """``"matching"`` or ``"mse"``: the gradient through a log-sigmoid squashed critic (see FastSAC)."""
+        return self._squashed_critic_loss
+
+    @squashed_critic_loss.setter
+    def squashed_critic_loss(self, value: Literal["matching", "mse"]) -> None:
+        if value not in SQUASHED_CRITIC_LOSSES:
+            raise ValueError(
+                f"squashed_critic_loss={value!r} is not one of {SQUASHED_CRITIC_LOSSES}: use 'matching' (gradient "
+                "Q - y through the critic's squash) or 'mse' (the plain gradient)."
+            )
+        changed = value != getattr(self, "_squashed_critic_loss", value)
+        self._squashed_critic_loss = value
+        if changed and hasattr(self, "_train_calls"):
+            self._build_update()
 
     def _excluded_save_params(self) -> list[str]:
         # The networks, optimizer states and keys go through `jax_parameters`; the rest is rebuilt at setup.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
@@ -330,3 +331,26 @@ def _low_observations(model: HiTS, observations: dict[str, np.ndarray]) -> dict[
     assert isinstance(space, spaces.Dict)
     n_rows = len(next(iter(observations.values())))
     return {key: np.stack([entry.sample() for _ in range(n_rows)]) for key, entry in space.spaces.items()}
+
+
+def test_without_the_extra_the_error_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "sbx", None)  # `import sbx` now fails as if it were not installed
+    monkeypatch.delitem(sys.modules, "sb3_hits.jax_sac")
+    with pytest.raises(ImportError, match=r'pip install "sb3-hits\[jax\]"'):
+        learner_class_named("jax")
+    with pytest.raises(ImportError, match=r'pip install "sb3-hits\[jax\]"'):
+        _hits()
+
+
+def test_zoo_entries_choose_the_learner_and_check_its_keys() -> None:
+    from sb3_hits.zoo.hyperparams import ZooError, level_classes_of, prepare_hyperparams
+
+    entry = {"policy": "MultiInputPolicy", "learner": "jax", "qf_learning_rate": 1e-3}
+    prepared = prepare_hyperparams("hits", entry)
+    assert prepared["learner"] == "jax"
+    assert prepared["low_kwargs"]["qf_learning_rate"] == prepared["high_kwargs"]["qf_learning_rate"] == 1e-3
+    assert level_classes_of("hac", {"learner": "jax", "n_levels": 3}) == [JaxSAC] * 3
+    with pytest.raises(ZooError, match="qf_learning_rate"):
+        prepare_hyperparams("hits", {**entry, "learner": "torch"})
+    with pytest.raises(ZooError, match="'torch' \\(FastSAC\\) or 'jax'"):
+        prepare_hyperparams("hits", {**entry, "learner": "flax"})

@@ -21,8 +21,7 @@ import yaml
 from stable_baselines3 import SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_hits.common import HIERARCHY_LEVEL_KEYS, ROLLOUT_LOOP_KEYS
-from sb3_hits.fast_sac import FastSAC
+from sb3_hits.common import HIERARCHY_LEVEL_KEYS, ROLLOUT_LOOP_KEYS, learner_class_named
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
 
@@ -155,13 +154,16 @@ def level_names(algo: str, n_levels: int) -> dict[str, int]:
 
 
 def level_classes_of(algo: str, hyperparams: dict[str, Any]) -> list[type]:
-    """The learner class of each level (lowest first)."""
+    """The learner class of each level (lowest first): the entry's classes, else the one its ``learner`` names."""
+    try:
+        default = learner_class_named(hyperparams.get("learner", "torch"))
+    except (ImportError, ValueError) as error:
+        raise ZooError(str(error)) from error
     if algo == "hits":
-        # The hierarchies' default learner.
-        low, high = hyperparams.get("low_class") or FastSAC, hyperparams.get("high_class") or FastSAC
+        low, high = hyperparams.get("low_class") or default, hyperparams.get("high_class") or default
         return [resolve_class(low), resolve_class(high)]
-    classes = hyperparams.get("level_classes") or [FastSAC] * n_levels_of(algo, hyperparams)
-    return [resolve_class(cls) for cls in classes]
+    classes = hyperparams.get("level_classes") or [None] * n_levels_of(algo, hyperparams)
+    return [resolve_class(cls or default) for cls in classes]
 
 
 def _level_dicts(algo: str, hyperparams: dict[str, Any], n_levels: int) -> list[dict[str, Any]]:
