@@ -6,11 +6,15 @@ Training throughput of HiTS, HAC and SAC+HER at equal update work, against a pur
     python benchmarks/throughput.py --envs Drawbridge-v1 --algos hits --learners FastSAC --n-envs 1 \
         --compile-trial --output throughput_compile    # also a torch.compile'd floor update (~1 min per level)
     python benchmarks/throughput.py --memory             # RSS of HiTS on Platforms with 5e6-transition buffers
+    python benchmarks/throughput.py --pairs hits:JaxSAC hits:FastSAC sac:SAC --n-envs 1 --rounds 2 \
+        --output throughput_jax                          # the JAX learner against FastSAC and SB3's SAC+HER
 
 Every configuration runs in its own process with one torch thread (peak RSS is per configuration). All three
 algorithms get the paper's net size and batch size of HiTS on the env, and the same number of gradient steps per
 env step counted over all levels (HiTS's: Drawbridge 1.0 per level, Platforms 0.5 per level). Each learner class
-is run twice: SB3's ``SAC`` and :class:`~sb3_hits.fast_sac.FastSAC` (the hierarchies' default). After a warm-up
+is run with SB3's ``SAC``, :class:`~sb3_hits.fast_sac.FastSAC` (the hierarchies' default) and
+:class:`~sb3_hits.jax_sac.JaxSAC` (``learner="jax"``, one XLA thread; its compile time, spent in the warm-up, is
+reported beside the rate; ``--pairs`` picks configurations, ``--rounds`` repeats them interleaved). After a warm-up
 that fills the replay buffers, ``--steps`` env steps are timed and split into updates (of which buffer sampling),
 policy inference, env steps and the rest (bookkeeping: hindsight relabeling at episode ends, buffers, logging).
 
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import platform
 import resource
@@ -59,7 +64,10 @@ ALGOS = ("hits", "hac", "sac")
 # Every algorithm trains every TRAIN_FREQ env steps, so that a timed window holds all the updates of its steps
 # (the hierarchies' default, training after each episode, would leave a 1000-step Drawbridge episode untrained).
 TRAIN_FREQ = 50
-LEARNERS = ("SAC", "FastSAC")
+# SB3's SAC, FastSAC (the hierarchies' default) and JaxSAC (learner="jax", needs the `jax` extra).
+LEARNERS = ("SAC", "FastSAC", "JaxSAC")
+# The reference every run is also compared with: SB3's own SAC with its HerReplayBuffer.
+REFERENCE = ("sac", "SAC")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -97,21 +105,23 @@ def build_model(algo: str, env_id: str, learner_name: str, n_envs: int, seed: in
     """A HiTS, HAC or SAC+HER model with equal update work per env step (see the module docstring)."""
     from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.sac.policies import MultiInputPolicy
 
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HAC, FastSAC, HiTS
-    from sb3_hits.policies import negative_critic_policy
+    from sb3_hits.common import learner_class_named
+    from sb3_hits.policies import resolve_level_policy
 
     settings = ENV_SETTINGS[env_id]
-    learner_class = {"SAC": SAC, "FastSAC": FastSAC}[learner_name]
+    learner_class = SAC if learner_name == "SAC" else FastSAC
+    if learner_name == "JaxSAC":
+        learner_class = learner_class_named("jax")
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed)
     policy_kwargs = {"net_arch": settings["net_arch"]}
     per_level = settings["gradient_steps_per_level"]
     if algo == "sac":
         episode_length = env.get_attr("spec")[0].max_episode_steps
         return learner_class(
-            negative_critic_policy(MultiInputPolicy),
+            resolve_level_policy(learner_class, "MultiInputPolicy", negative_critic=True),
             env,
             replay_buffer_class=HerReplayBuffer,
             batch_size=settings["batch_size"],
@@ -186,6 +196,8 @@ def run_configuration(algo: str, env_id: str, learner_name: str, n_envs: int, st
     env_steps = model.num_timesteps - timesteps_before
     gradient_steps = [learner._n_updates - before for learner, before in zip(learners, updates_before)]
     seconds = dict(timers.seconds)
+    # JaxSAC compiles its update and action calls once per process (during the warm-up here).
+    compile_seconds = sum(getattr(learner, "compile_seconds", 0.0) for learner in learners)
     return {
         "algo": algo,
         "env": env_id,
@@ -194,6 +206,10 @@ def run_configuration(algo: str, env_id: str, learner_name: str, n_envs: int, st
         "env_steps": env_steps,
         "seconds": total,
         "steps_per_second": env_steps / total,
+        "compile_seconds": compile_seconds,
+        "xla_flags": os.environ.get("XLA_FLAGS"),
+        # What a long run takes, its one-off compilation included.
+        "hours_per_million_steps": (1e6 * total / env_steps + compile_seconds) / 3600,
         "gradient_steps": gradient_steps,
         "gradient_steps_per_env_step": sum(gradient_steps) / env_steps,
         "update_ms_per_gradient_step": 1e3 * seconds.get("updates", 0.0) / max(sum(gradient_steps), 1),
@@ -450,6 +466,25 @@ def child_main(payload: dict[str, Any]) -> None:
     print(json.dumps(result))
 
 
+def jax_versions(runs: list[dict[str, Any]]) -> str:
+    """``, JAX x, SBX y (XLA_FLAGS ...)`` when a run used JaxSAC, else nothing."""
+    jax_runs = [run for run in runs if run["learner"] == "JaxSAC"]
+    if not jax_runs:
+        return ""
+    import jax
+    import sbx
+
+    return f", JAX {jax.__version__}, SBX {sbx.__version__} (XLA_FLAGS {jax_runs[0].get('xla_flags')!r})"
+
+
+def median_round(config_rounds: list[dict[str, Any]]) -> dict[str, Any]:
+    """The round of median env steps/s (the lower middle one for an even count), with every round's rate."""
+    ordered = sorted(config_rounds, key=lambda run: run["steps_per_second"])
+    median = dict(ordered[(len(ordered) - 1) // 2])
+    median["rounds_steps_per_second"] = [run["steps_per_second"] for run in config_rounds]
+    return median
+
+
 def format_split(split: dict[str, float]) -> str:
     total = sum(split.values())
     return " / ".join(
@@ -463,7 +498,8 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
         "",
         f"Command: `{command}`",
         f"Machine: {platform.processor() or platform.machine()}, one torch thread per run; torch "
-        f"{__import__('torch').__version__}, stable-baselines3 {__import__('stable_baselines3').__version__}.",
+        f"{__import__('torch').__version__}, stable-baselines3 {__import__('stable_baselines3').__version__}"
+        f"{jax_versions(runs)}.",
         "",
         "Equal update work: every algorithm runs HiTS's net and batch size and the same gradient steps per env step,",
         "counted over all levels (`grad/step`, measured). Split = % of wall-clock in updates / buffer sampling /",
@@ -471,7 +507,10 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
         "pure-torch update of the same size (mean over levels, weighted by each level's gradient steps), timed in its",
         "own process. `same process` = each level's `train` call (as many steps as in the timed run, sampling",
         "included) against as many floor steps of its size, alternated in the run's process after the timed steps",
-        "(best of 6 rounds each): the update path alone, under the same CPU conditions.",
+        "(best of 6 rounds each): the update path alone, under the same CPU conditions. `compile s` = seconds",
+        "JaxSAC spent compiling (once per process, in the warm-up: not in the timed steps); `h per 1e6 steps` = the",
+        "wall-clock of a 1e6-step run at this rate, compilation included. With `--rounds`, env steps/s is the median",
+        "round (range in brackets), and the other columns are that round's.",
         "",
     ]
     for env_id in ENV_SETTINGS:
@@ -483,11 +522,24 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
             f"## {env_id}: net {settings['net_arch']}, batch {settings['batch_size']}, "
             f"{settings['gradient_steps_per_level']} gradient steps per env step per level",
             "",
-            "| algo | learner | n_envs | env steps/s | vs SAC+HER (same learner) | grad/step | update ms | "
-            "update / floor | same process, per level | split % | peak RSS MB |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
+            "| algo | learner | n_envs | env steps/s | vs SAC+HER (same learner) | vs SB3 SAC+HER | compile s | "
+            "h per 1e6 steps | grad/step | update ms | update / floor | same process, per level | split % | "
+            "peak RSS MB |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for run in env_runs:
+            reference = next(
+                (
+                    other
+                    for other in env_runs
+                    if (other["algo"], other["learner"]) == REFERENCE and other["n_envs"] == run["n_envs"]
+                ),
+                None,
+            )
+            reference_ratio = f"{run['steps_per_second'] / reference['steps_per_second']:.2f}" if reference else "–"
+            hours = run.get("hours_per_million_steps", 1e6 / run["steps_per_second"] / 3600)
+            rates = run.get("rounds_steps_per_second", [run["steps_per_second"]])
+            spread = f" ({min(rates):.0f}–{max(rates):.0f})" if len(rates) > 1 else ""
             baseline = next(
                 (
                     other
@@ -503,7 +555,9 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
             floor_ratio = f"{run['update_ms_per_gradient_step'] / floor_ms:.2f}" if floor_ms else "–"
             same_process = " / ".join(f"{value:.2f}" for value in run.get("same_process_update_over_floor", []))
             lines.append(
-                f"| {run['algo']} | {run['learner']} | {run['n_envs']} | {run['steps_per_second']:.0f} | {ratio} | "
+                f"| {run['algo']} | {run['learner']} | {run['n_envs']} | {run['steps_per_second']:.0f}{spread} | "
+                f"{ratio} | "
+                f"{reference_ratio} | {run.get('compile_seconds', 0.0):.1f} | {hours:.2f} | "
                 f"{run['gradient_steps_per_env_step']:.2f} | {run['update_ms_per_gradient_step']:.2f} | "
                 f"{floor_ratio} | {same_process or '–'} | {format_split(run['split'])} | {run['peak_rss_mb']:.0f} |"
             )
@@ -571,7 +625,14 @@ def main() -> None:
     parser.add_argument("--envs", nargs="+", default=list(ENV_SETTINGS), choices=list(ENV_SETTINGS))
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=LEARNERS)
+    parser.add_argument(
+        "--pairs",
+        nargs="+",
+        metavar="ALGO:LEARNER",
+        help="configurations to run instead of every algo with every learner, e.g. hits:JaxSAC sac:SAC",
+    )
     parser.add_argument("--n-envs", nargs="+", type=int, default=[1, 4])
+    parser.add_argument("--rounds", type=int, default=1, help="interleaved rounds; the table shows each median")
     parser.add_argument("--steps", type=int, default=3000, help="timed env steps per configuration")
     parser.add_argument("--compile-trial", action="store_true", help="also time a torch.compile'd floor update")
     parser.add_argument("--output", default="throughput", help="results file stem under benchmarks/results/")
@@ -585,27 +646,38 @@ def main() -> None:
         report_memory("Platforms-v1", 5_000_000)
         return
     command = "python benchmarks/throughput.py " + " ".join(sys.argv[1:])
-    runs: list[dict[str, Any]] = []
+    pairs = [tuple(pair.split(":")) for pair in args.pairs] if args.pairs else None
+    if pairs is None:
+        pairs = [(algo, learner) for algo in args.algos for learner in args.learners]
+    configurations = [
+        {"kind": "run", "algo": algo, "env": env_id, "learner": learner, "n_envs": n_envs}
+        for env_id in args.envs
+        for algo, learner in pairs
+        for n_envs in args.n_envs
+    ]
+    rounds: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    # Rounds interleave the configurations, so that a change of the machine's load spreads over all of them.
+    for round_index in range(args.rounds):
+        for payload in configurations:
+            try:
+                run = in_child({**payload, "steps": args.steps})
+            except subprocess.CalledProcessError as error:
+                print(f"{payload} failed:\n{error.stderr[-2000:]}", flush=True)
+                continue
+            rounds[json.dumps(payload, sort_keys=True)].append(run)
+            print(
+                f"round {round_index + 1}: {payload['env']} {payload['algo']:4s} {payload['learner']:7s} "
+                f"n_envs={payload['n_envs']}: {run['steps_per_second']:6.1f} env steps/s, "
+                f"{run['gradient_steps_per_env_step']:.2f} grad/step, {run['update_ms_per_gradient_step']:.2f} "
+                f"ms/update (sampling {run['sampling_ms_per_gradient_step']:.2f}), compile "
+                f"{run['compile_seconds']:.1f} s, split {format_split(run['split'])}, peak RSS "
+                f"{run['peak_rss_mb']:.0f} MB",
+                flush=True,
+            )
+    runs = [median_round(config_rounds) for config_rounds in rounds.values()]
     floors: dict[str, list[dict[str, Any]]] = {}
     for env_id in args.envs:
         settings = ENV_SETTINGS[env_id]
-        for algo in args.algos:
-            for learner in args.learners:
-                for n_envs in args.n_envs:
-                    payload = {"kind": "run", "algo": algo, "env": env_id, "learner": learner, "n_envs": n_envs}
-                    try:
-                        run = in_child({**payload, "steps": args.steps})
-                    except subprocess.CalledProcessError as error:
-                        print(f"{payload} failed:\n{error.stderr[-2000:]}", flush=True)
-                        continue
-                    runs.append(run)
-                    print(
-                        f"{env_id} {algo:4s} {learner:7s} n_envs={n_envs}: {run['steps_per_second']:6.1f} env steps/s, "
-                        f"{run['gradient_steps_per_env_step']:.2f} grad/step, {run['update_ms_per_gradient_step']:.2f} "
-                        f"ms/update (sampling {run['sampling_ms_per_gradient_step']:.2f}), "
-                        f"split {format_split(run['split'])}, peak RSS {run['peak_rss_mb']:.0f} MB",
-                        flush=True,
-                    )
         hits_dims = next((run["level_dims"] for run in runs if run["env"] == env_id and run["algo"] == "hits"), [])
         other_dims = [dims for run in runs if run["env"] == env_id for dims in run["level_dims"]]
         unique_dims = list({json.dumps(dims, sort_keys=True): dims for dims in hits_dims + other_dims}.values())
