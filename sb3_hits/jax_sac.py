@@ -496,8 +496,15 @@ class JaxSAC(SbxSAC):
     - Saved through SB3's zip as a ``state_dict`` (:class:`JaxParameters`: networks, targets, optimizer states,
       entropy coefficient and random keys), also inside a hierarchy's zip.
 
-    The parameters are FastSAC's (SB3 SAC's), and SBX's ``qf_learning_rate`` (the critics' learning rate, default
-    ``learning_rate``). gSDE, ``policy_delay`` and ``param_resets`` are not supported.
+    Compiling takes seconds per learner (tens on a loaded machine); JAX's persistent cache
+    (``JAX_COMPILATION_CACHE_DIR=<folder>``) lets later processes with the same shapes skip it.
+    ``benchmarks/reproduce.py`` sets one under ``benchmarks/checkpoints/``.
+
+    The parameters are SB3 SAC's (see :class:`~stable_baselines3.SAC`; gSDE is not supported), and:
+
+    :param qf_learning_rate: SBX's learning rate of the critics (default: ``learning_rate``'s schedule)
+    :param squashed_critic_loss: FastSAC's: ``"matching"`` (default): for a log-sigmoid squashed critic, the
+        gradient with respect to the pre-squash output is ``Q - min(y, 0)``; ``"mse"``: the plain gradient
     """
 
     policy_aliases: ClassVar[dict[str, type[SbxSACPolicy]]] = {  # type: ignore[assignment]
