@@ -14,7 +14,6 @@ import os
 SINGLE_THREAD_XLA_FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA_FLAGS)
 
-import time  # noqa: E402
 from collections import OrderedDict  # noqa: E402
 from collections.abc import Callable, Iterator, Mapping, Sequence  # noqa: E402
 from functools import partial  # noqa: E402
@@ -409,22 +408,48 @@ def act(
     return jnp.where(deterministic[:, None], jnp.tanh(mean), sampled), key
 
 
+# JAX's events of one compilation: tracing, lowering to MLIR, and XLA's compile.
+COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+
+
+class CompileClock:
+    """Seconds and count of the compilations in this process, from JAX's monitoring events."""
+
+    seconds = 0.0
+    backend_compiles = 0
+
+    @classmethod
+    def listen(cls, event: str, duration: float, **kwargs: Any) -> None:
+        if event in COMPILE_EVENTS:
+            cls.seconds += duration
+            cls.backend_compiles += event == COMPILE_EVENTS[-1]
+
+
+jax.monitoring.register_event_duration_secs_listener(CompileClock.listen)
+
+
 class CompiledCalls:
-    """Ahead-of-time compiled executables of one function, one per input shape, with the time spent compiling."""
+    """
+    One jitted function (JAX's C++ dispatch: cheaper per call than an ahead-of-time executable), with the time its
+    calls spent compiling and how many compilations they caused.
+    """
 
     def __init__(self, function: Callable[..., Any]) -> None:
         self.function = jax.jit(function)
-        self.executables: dict[Any, Any] = {}
         self.compile_seconds = 0.0
+        self.compiles = 0
 
-    def __call__(self, shape_key: Any, *args: Any) -> Any:
-        executable = self.executables.get(shape_key)
-        if executable is None:
-            start = time.perf_counter()
-            executable = self.function.lower(*args).compile()
-            self.compile_seconds += time.perf_counter() - start
-            self.executables[shape_key] = executable
-        return executable(*args)
+    def __call__(self, *args: Any) -> Any:
+        seconds, compiles = CompileClock.seconds, CompileClock.backend_compiles
+        try:
+            return self.function(*args)
+        finally:
+            self.compile_seconds += CompileClock.seconds - seconds
+            self.compiles += CompileClock.backend_compiles - compiles
 
 
 class JaxParameters:
@@ -691,7 +716,7 @@ class JaxSAC(SbxSAC):
         """
         flat = self._flat_observations(observations)
         mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (len(flat),))
-        actions, self.key = self._act_calls(flat.shape, self.policy.actor_state.params, flat, self.key, mask)
+        actions, self.key = self._act_calls(self.policy.actor_state.params, flat, self.key, mask)
         return np.asarray(actions)
 
     def _flat_observations(self, observations: dict[str, Any] | np.ndarray) -> np.ndarray:
@@ -712,9 +737,7 @@ class JaxSAC(SbxSAC):
         states = SACStates(self.policy.actor_state, self.policy.qf_state, self.ent_coef_state)
         totals: dict[str, Any] = {}
         for first, n_steps, batches in self._replay_chunks(gradient_steps, batch_size):
-            states, self.key, sums = self._train_calls(
-                batch_size, states, batches, np.int32(n_steps), self.key, np.int32(first)
-            )
+            states, self.key, sums = self._train_calls(states, batches, np.int32(n_steps), self.key, np.int32(first))
             totals = sums if not totals else jax.tree_util.tree_map(jnp.add, totals, sums)
         self.policy.actor_state, self.policy.qf_state, self.ent_coef_state = states
         self._n_updates += gradient_steps

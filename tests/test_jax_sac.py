@@ -252,11 +252,12 @@ def test_train_chunks_any_length_with_one_executable_and_logs_fast_sac_keys() ->
     learner = _learner_on_momentum_gate(0).learn(150)
     records: dict[str, float] = {}
     learner.logger.record = lambda key, value, exclude=None: records.__setitem__(key, value)  # type: ignore[method-assign]
-    updates = learner._n_updates
+    updates, compiles = learner._n_updates, learner._train_calls.compiles
+    assert compiles <= 1  # none where the module's compilation cache already held this update
     for steps in (1, 7, 64, 65, 130):
         learner.train(steps, 32)
     assert learner._n_updates == updates + 1 + 7 + 64 + 65 + 130
-    assert len(learner._train_calls.executables) == 1
+    assert learner._train_calls.compiles == compiles
     assert learner.compile_seconds > 0.0 and records["train/compile_seconds"] == learner.compile_seconds
     keys = {"actor_loss", "critic_loss", "ent_coef", "ent_coef_loss", "critic_saturated_fraction", "learning_rate"}
     assert {f"train/{key}" for key in keys} <= set(records)
