@@ -510,7 +510,8 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
         "(best of 6 rounds each): the update path alone, under the same CPU conditions. `compile s` = seconds",
         "JaxSAC spent compiling (once per process, in the warm-up: not in the timed steps); `h per 1e6 steps` = the",
         "wall-clock of a 1e6-step run at this rate, compilation included. With `--rounds`, env steps/s is the median",
-        "round (range in brackets), and the other columns are that round's.",
+        "round (range in brackets), `vs SB3 SAC+HER` the ratio of medians (each round's own ratio in brackets), and",
+        "the other columns are the median round's.",
         "",
     ]
     for env_id in ENV_SETTINGS:
@@ -537,6 +538,10 @@ def write_report(runs: list[dict[str, Any]], floors: dict[str, list[dict[str, An
                 None,
             )
             reference_ratio = f"{run['steps_per_second'] / reference['steps_per_second']:.2f}" if reference else "–"
+            if reference and len(run.get("rounds_steps_per_second", [])) > 1:
+                # Rounds run at different loads: each round's own ratio says more than the ratio of medians.
+                per_round = zip(run["rounds_steps_per_second"], reference["rounds_steps_per_second"])
+                reference_ratio += " (" + ", ".join(f"{own / other:.2f}" for own, other in per_round) + ")"
             hours = run.get("hours_per_million_steps", 1e6 / run["steps_per_second"] / 3600)
             rates = run.get("rounds_steps_per_second", [run["steps_per_second"]])
             spread = f" ({min(rates):.0f}–{max(rates):.0f})" if len(rates) > 1 else ""
