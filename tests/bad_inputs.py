@@ -217,7 +217,8 @@ CASES = [
     Case("`HiTS(..., testing_fraction=1.5)`", lambda files: hits(testing_fraction=1.5),
          ValueError, "testing_fraction must lie in [0, 1], got 1.5"),
     Case("`HiTS(..., high_reward=\"sparse\")`", lambda files: hits(high_reward="sparse"),
-         ValueError, "high_reward must be 'released' or 'summed', got 'sparse'"),
+         ValueError, "high_reward must be 'goal' ((0 if the env goal is reached else -1), minus a cost per subgoal) "
+         "or 'return'"),
     Case("`HiTS(..., train_freq=0)`", lambda files: hits(train_freq=0),
          ValueError, "train_freq must be a positive number of env steps"),
     Case("`HiTS(..., learner_kwargs=\"batch_size=64\")`", lambda files: hits(learner_kwargs="batch_size=64"),
@@ -250,7 +251,8 @@ CASES = [
     Case("`HAC(..., n_levels=2.0)`", lambda files: hac(n_levels=2.0),
          TypeError, "HAC: n_levels must be an int, got 2.0 (float): pass 2"),
     Case("`HAC(..., top_reward=\"sum\")`", lambda files: hac(top_reward="sum"),
-         ValueError, "top_reward must be 'goal' or 'summed', got 'sum'"),
+         ValueError, "top_reward must be 'goal' ((0 if the env goal is reached else -1), minus a cost per subgoal) "
+         "or 'return'"),
     Case("`HAC(..., time_in_subgoal=1)`", lambda files: hac(time_in_subgoal=1),
          TypeError, "HAC: time_in_subgoal must be True or False, got 1 (int)"),
     # ---- envs
@@ -264,8 +266,8 @@ CASES = [
     Case("HiTS trained on an env that returns a NaN observation (at its 7th step)",
          lambda files: learn_with_nan(hits, "observation"),
          ValueError, "HiTS: env step 7 returned a non-finite observation['observation'] of env 0: [nan nan]"),
-    Case("HAC (`top_reward=\"summed\"`) trained on an env that returns a NaN reward (at its 7th step)",
-         lambda files: learn_with_nan(hac, "reward", top_reward="summed"),
+    Case("HAC (`top_reward=\"return\"`) trained on an env that returns a NaN reward (at its 7th step)",
+         lambda files: learn_with_nan(hac, "reward", top_reward="return"),
          ValueError, "HAC: env step 7 returned a non-finite reward of env 0: nan"),
     Case("`evaluate_hierarchy(model, DummyVecEnv([...]), 1)`", evaluate_on_vec_env,
          TypeError, "evaluate_hierarchy runs one Gymnasium env (it ends each episode at the subgoal budget "
