@@ -8,14 +8,16 @@
 # Values are the authors' tuned HAC configurations (RELEASED_CONFIGS §3) where they exist; entries marked
 # "not tuned" start from the HiTS values of the same env. Every entry uses HAC's defaults otherwise: γ 0.99 below
 # the top and 0.97 at the top, testing penalty minus the tested level's own budget, hindsight goals from strictly
-# later transitions drawn as stored copies (hindsight_sampling: copies), stochastic levels while a subgoal is
-# tested (deterministic_testing: false).
+# later transitions drawn as stored copies (hindsight_sampling: copies). The paper's entries keep the levels
+# stochastic while a subgoal is tested (deterministic_testing: false), as the released code that produced the
+# paper's HAC numbers did; HAC's own default is deterministic, as the paper describes.
 # Override any value on the command line, e.g. `-params level_1.ent_coef:0.5 tau:0.01`.
 
 Platforms-v1:
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 10
   learner_kwargs:
     learning_rate: 1.436e-4
@@ -33,6 +35,7 @@ PlatformsBox2D-v1:  # the values of HAC on Platforms-v1
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 10
   learner_kwargs:
     learning_rate: 1.436e-4
@@ -50,6 +53,7 @@ PlatformsTime-v1:  # not tuned: the values of HAC on Platforms-v1
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 10
   time_in_subgoal: true
   learner_kwargs:
@@ -67,6 +71,7 @@ Drawbridge-v1:
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 5
   learner_kwargs:
     learning_rate: 2.147e-4
@@ -83,6 +88,7 @@ Tennis2D-v1:
   n_timesteps: !!float 2e7
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 8
   learner_kwargs:
     learning_rate: 6.913e-5
@@ -100,6 +106,7 @@ Tennis2DBox2D-v1:  # the values of HAC on Tennis2D-v1
   n_timesteps: !!float 2e7
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 8
   learner_kwargs:
     learning_rate: 6.913e-5
@@ -116,6 +123,7 @@ UR5Reacher-v1:
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 24
   max_actions: 25
   learner_kwargs:
@@ -135,6 +143,7 @@ PendulumHAC-v1:
   n_timesteps: !!float 1.5e5
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 27
   max_actions: 37
   learner_kwargs:
@@ -152,6 +161,7 @@ AntFourRooms-v1:
   n_timesteps: !!float 1.2e6
   policy: MultiInputPolicy
   n_levels: 2
+  deterministic_testing: false
   subgoal_budget: 17
   max_actions: 27
   learner_kwargs:

@@ -9,8 +9,8 @@
 #   delta_t_cost      w of the "goal" reward form (0 if the goal is reached, else -1) - w·Δt/Δt_max;
 #   subgoal_budget    timed subgoals per episode; Δt_max = T / subgoal_budget.
 # A value marked "not tuned" is not given by the paper: it is a sensible choice, not a tuned one.
-# Every entry otherwise runs on HiTS's defaults: the lower level stays stochastic while a subgoal is tested
-# (deterministic_testing: false), the higher level's batches are drawn as stored hindsight copies
+# Every entry otherwise runs on HiTS's defaults: the lower level acts deterministically while a subgoal is tested
+# (deterministic_testing: true), the higher level's batches are drawn as stored hindsight copies
 # (high_kwargs.hindsight_sampling: copies; the lower level's: transition), γ 0.99 / 0.97, and the higher
 # critic is squashed to (-∞, 0) unless the env maximises a return. Results tables name the settings of each row.
 # Override any value on the command line, e.g. `-params high.learning_rate:1e-3 batch_size:256`.

@@ -80,8 +80,8 @@ class HAC(HierarchicalAlgorithm):
         ``pip install "sb3-hits[jax]"``)
     :param testing_penalty: reward of a missed tested subgoal (default: minus the actions the tested level may
         take under its own goal: the subgoal budget at the top, ``max_actions`` below it; −10 without a budget)
-    :param deterministic_testing: the levels below a tested subgoal act deterministically (as the paper
-        describes); ``False`` (default) keeps them stochastic
+    :param deterministic_testing: the levels below a tested subgoal act deterministically (default, as the paper
+        describes); ``False`` keeps them stochastic, as the authors' released code did
     :param top_reward: ``"goal"``: 0 when the env goal is reached, else −1 (Levy's HAC); ``"return"``: the env
         rewards summed over the top level's action minus ``subgoal_cost`` (paper Eq. 4, for envs that maximise a
         return such as Ball in cup; the top level then never reaches a goal, gets no hindsight goals and an
@@ -116,7 +116,7 @@ class HAC(HierarchicalAlgorithm):
         learner_kwargs: dict[str, Any] | None = None,
         learner: str = "torch",
         testing_penalty: float | None = None,
-        deterministic_testing: bool = False,
+        deterministic_testing: bool = True,
         top_reward: RewardForm = "goal",
         subgoal_cost: float = 1.0,
         train_freq: int | tuple[int, str] | None = None,

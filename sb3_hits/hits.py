@@ -93,9 +93,9 @@ class HiTS(HierarchicalAlgorithm):
     :param subgoal_cost: c of Eq. 4
     :param testing_penalty: reward of the extra transition stored when a tested subgoal is missed
         (default: −subgoal_budget)
-    :param deterministic_testing: the lower level acts deterministically while a subgoal is tested (as the paper
-        describes); ``False`` (default, the best-measured setting) keeps it stochastic, so that a tested subgoal is
-        penalized when the exploring lower level misses it
+    :param deterministic_testing: the lower level acts deterministically while a subgoal is tested (default, as
+        the paper describes); ``False`` keeps it stochastic, as the authors' released code did, so that a tested
+        subgoal is also penalized when the exploring lower level misses it
     :param squash_high_critic: squash the higher level's critic to (-∞, 0); ``None`` (default): whenever its
         rewards cannot be positive, i.e. unless the env maximises a return
     :param train_freq: train every ``train_freq`` env steps (or ``(n, "step")``); ``None`` or ``(1, "episode")``
@@ -133,7 +133,7 @@ class HiTS(HierarchicalAlgorithm):
         delta_t_cost: float = 0.0,
         subgoal_cost: float = 1.0,
         testing_penalty: float | None = None,
-        deterministic_testing: bool = False,
+        deterministic_testing: bool = True,
         squash_high_critic: bool | None = None,
         train_freq: int | tuple[int, str] | None = None,
         max_episode_steps: int | None = None,

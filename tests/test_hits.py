@@ -126,14 +126,14 @@ def test_penalty_only_for_missed_testing_subgoals_and_never_relabeled():
 
 def test_lower_level_is_deterministic_while_testing_only_when_asked():
     calls = []
-    model = make_static_hits(testing_fraction=1.0, deterministic_testing=True)
+    model = make_static_hits(testing_fraction=1.0)  # the default
+    assert model.deterministic_testing is True
     force_actions(model, {1: [-0.1, DELTA_T_2_5]}, calls)
     start_rollout(model)
     step(model, 2)
     low_calls = [deterministic for level, deterministic in calls if level == 0]
     assert all(bool(np.all(flags)) for flags in low_calls)
-    stochastic = make_static_hits(testing_fraction=1.0)  # the default
-    assert stochastic.deterministic_testing is False
+    stochastic = make_static_hits(testing_fraction=1.0, deterministic_testing=False)
     calls.clear()
     force_actions(stochastic, {1: [-0.1, DELTA_T_2_5]}, calls)
     start_rollout(stochastic)
