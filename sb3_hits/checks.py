@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.vec_env import VecEnv
 
 Function = TypeVar("Function", bound=Callable[..., Any])
@@ -427,7 +428,9 @@ def resolve_env(env: Any) -> Any:
     if env not in gym.registry:
         with contextlib.suppress(ImportError):
             import sb3_hits_envs  # noqa: F401
-    return gym.make(env)  # an unknown id: Gymnasium's error names the closest registered one
+    # As SB3 makes envs from ids (rgb_array rendering where the env offers it); an unknown id: Gymnasium's error
+    # names the closest registered one.
+    return maybe_make_env(env, verbose=0)
 
 
 def check_single_env(env: Any, caller: str) -> None:

@@ -67,7 +67,7 @@ def test_register_envs_registers_every_env_with_its_entry_point() -> None:
         assert spec.entry_point == f"sb3_hits_envs.{entry_point}"
         assert spec.max_episode_steps == max_episode_steps
         assert [wrapper.entry_point for wrapper in spec.additional_wrappers] == [
-            "sb3_hits.wrappers:HierarchyEpisodeEnd"
+            "sb3_hits_envs.hierarchy_wrappers:HierarchyEpisodeEnd"
         ]
 
 

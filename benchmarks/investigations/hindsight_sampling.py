@@ -46,9 +46,13 @@ SETTINGS: dict[str, dict[str, Any]] = {
         **DETERMINISTIC,
     },
     "copies": {"low_kwargs": SB3_DRAW, "high_kwargs": {"hindsight_sampling": "copies"}, **DETERMINISTIC},
-    # The stochastic lower level while tested: with SB3's draw, and HiTS's defaults (copies at the higher level).
-    "stochastic": {"low_kwargs": SB3_DRAW, "high_kwargs": SB3_DRAW},
-    "defaults": {},
+    # The lower level stochastic while tested, with SB3's draw and with copies at the higher level.
+    "stochastic": {"low_kwargs": SB3_DRAW, "high_kwargs": SB3_DRAW, "deterministic_testing": False},
+    "stochastic-copies": {
+        "low_kwargs": SB3_DRAW,
+        "high_kwargs": {"hindsight_sampling": "copies"},
+        "deterministic_testing": False,
+    },
 }
 # (level, option, its value when the setting does not name it: HiTS's defaults)
 COLUMNS = (
@@ -61,7 +65,7 @@ COLUMNS = (
 def setting_flags(options: dict[str, Any]) -> str:
     """The table cells of one setting: each level's draw, fractional times, and the testing mode."""
     cells = [str(options.get(level, {}).get(option, unset)) for level, option, unset in COLUMNS]
-    cells.append("deterministic" if options.get("deterministic_testing", False) else "stochastic")
+    cells.append("deterministic" if options.get("deterministic_testing", True) else "stochastic")
     return " | ".join(cells)
 
 
