@@ -103,7 +103,7 @@ def report() -> pathlib.Path:
         if seeds:
             commands.append(f"    python {SCRIPT} --settings {setting} --seeds {' '.join(map(str, seeds))}")
     lines = [
-        "# MomentumGate-v1: HiTS with five ways of drawing hindsight goals",
+        "# MomentumGate-v1: HiTS with seven ways of drawing hindsight goals and testing subgoals",
         "",
         "Deterministic success on 20 fixed episodes every 2,000 env steps (runs in `hindsight_sampling.jsonl`).",
         f"Produced by (one process per setting), then `python {SCRIPT} --report`:",
