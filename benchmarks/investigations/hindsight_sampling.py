@@ -48,6 +48,13 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "copies": {"low_kwargs": SB3_DRAW, "high_kwargs": {"hindsight_sampling": "copies"}, **DETERMINISTIC},
     # The lower level stochastic while tested, with SB3's draw and with copies at the higher level.
     "stochastic": {"low_kwargs": SB3_DRAW, "high_kwargs": SB3_DRAW, "deterministic_testing": False},
+    # HiTS's defaults (the "copies" setting) with the JAX learner at both levels.
+    "copies-jax": {
+        "low_kwargs": SB3_DRAW,
+        "high_kwargs": {"hindsight_sampling": "copies"},
+        **DETERMINISTIC,
+        "learner": "jax",
+    },
     "stochastic-copies": {
         "low_kwargs": SB3_DRAW,
         "high_kwargs": {"hindsight_sampling": "copies"},
