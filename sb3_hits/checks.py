@@ -62,6 +62,10 @@ LEARNER_ARGUMENT_TYPES = {
 
 
 # ------------------------------------------------------------------ argument types
+class ArgumentTypeError(TypeError):
+    """An argument of a hierarchy or of one of its levels' learners has the wrong type (caught at the door)."""
+
+
 def is_int(value: Any) -> bool:
     """An int (NumPy's too), not a bool."""
     return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
@@ -110,7 +114,7 @@ def check_argument(owner: str, name: str, value: Any, kinds: list[str]) -> None:
         hint = ": it counts whole things"
     elif isinstance(value, str) and {"int", "float"} & set(kinds):
         hint = ": pass a number, not a string"
-    raise TypeError(f"{owner}: {name} must be {expected}, got {describe(value)}{hint}.")
+    raise ArgumentTypeError(f"{owner}: {name} must be {expected}, got {describe(value)}{hint}.")
 
 
 def annotation_kinds(annotation: Any) -> list[str] | None:
@@ -166,13 +170,15 @@ def check_learner_arguments(kwargs: Mapping[str, Any], owner: str) -> None:
         value = kwargs[name]
         if expected == "float or schedule":
             if not (is_number(value) or callable(value)):
-                raise TypeError(
+                raise ArgumentTypeError(
                     f"{owner}: {name} must be a number or a schedule (a callable of the remaining progress), got "
                     f"{describe(value)}."
                 )
         elif expected == "float or auto":
             if not (is_number(value) or (isinstance(value, str) and value.startswith("auto"))):
-                raise TypeError(f"{owner}: {name} must be a number or 'auto' (or 'auto_0.1'), got {describe(value)}.")
+                raise ArgumentTypeError(
+                    f"{owner}: {name} must be a number or 'auto' (or 'auto_0.1'), got {describe(value)}."
+                )
         else:
             check_argument(owner, name, value, [expected])
 

@@ -365,12 +365,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command != "plot":
             _prepare(args)
         COMMANDS[args.command](args)
-    except (CliError, ImportError, ValueError) as error:
+    except (CliError, ImportError, ValueError, TypeError) as error:
         # ZooError (a ValueError) is only defined once sb3_hits.zoo, which needs rl_zoo3, was imported.
         hyperparams = sys.modules.get("sb3_hits.zoo.hyperparams")
         zoo_error = hyperparams is not None and isinstance(error, hyperparams.ZooError)
         missing_extra = isinstance(error, ImportError) and "sb3_hits.zoo needs" in str(error)
-        if not (isinstance(error, CliError) or zoo_error or missing_extra):
+        # Arguments of the wrong type (``-params subgoal_budget:abc``), refused by sb3_hits.checks at the door.
+        checks = sys.modules.get("sb3_hits.checks")
+        bad_argument = checks is not None and isinstance(error, checks.ArgumentTypeError)
+        if not (isinstance(error, CliError) or zoo_error or missing_extra or bad_argument):
             raise
         print(f"sb3-hits: error: {error}", file=sys.stderr)
         return 2

@@ -147,6 +147,10 @@ def test_rl_zoo_scripts_with_the_algorithms_registered(tmp_path: pathlib.Path) -
         (["train", "--algo", "hits", *ENV, "-params", "learnin_rate:0.1"], "in the -params overrides (did you mean"),
         (["train", "--algo", "hits", *ENV, "-conf", "missing.yml"], "Hyperparameter file missing.yml not found"),
         (["train", "--algo", "hits", *ENV, "-params", "tau"], "Expected key:value, got 'tau'"),
+        (
+            ["train", "--algo", "hits", *ENV, "-n", "100", "-params", "subgoal_budget:abc"],
+            "HiTS: subgoal_budget must be an int or None, got 'abc' (str)",
+        ),
         (["enjoy", "--algo", "hits", *ENV, "-f", "nowhere"], "No saved hits model for MomentumGate-v1 under nowhere"),
         (
             ["tune", "--algo", "hits", *ENV, "--n-trials", "0", "--storage", "absent.log"],
