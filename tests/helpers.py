@@ -39,8 +39,8 @@ def step(model: Any, n_steps: int) -> None:
         model.num_timesteps += model.env.num_envs
 
 
-def make_static_hits(**kwargs: Any) -> HiTS:
-    """HiTS on the gate env with the gate always open (x starts at -0.4, moves 0.1 · a per step)."""
+def make_static_hits(env: Any = None, **kwargs: Any) -> HiTS:
+    """HiTS on the gate env with the gate always open (x starts at -0.4, moves 0.1 · a per step), or on ``env``."""
     defaults: dict[str, Any] = dict(
         subgoal_budget=2,
         delta_t_max=10.0,
@@ -50,4 +50,4 @@ def make_static_hits(**kwargs: Any) -> HiTS:
         seed=0,
     )
     defaults.update(kwargs)
-    return HiTS("MultiInputPolicy", make_gate_env(gate=False), **defaults)
+    return HiTS("MultiInputPolicy", env if env is not None else make_gate_env(gate=False), **defaults)

@@ -438,16 +438,7 @@ def test_earlier_sampling_flags_are_accepted_with_a_deprecation_warning():
 def test_a_tested_segment_that_reaches_the_env_goal_is_not_penalized():
     # Goal 0.5: from -0.4 at full speed the env goal is reached at step 9, before Δt = 10 is up.
     env = make_gate_env(gate=False, goal_range=(0.5, 0.5))
-    model = HiTS(
-        "MultiInputPolicy",
-        env,
-        subgoal_budget=2,
-        delta_t_max=10.0,
-        testing_fraction=1.0,
-        random_action_fraction=0.0,
-        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9),
-        seed=0,
-    )
+    model = make_static_hits(env, subgoal_budget=2, testing_fraction=1.0)
     force_actions(model, {1: [0.9, 1.0], 0: FULL_SPEED})
     start_rollout(model)
     step(model, 9)
@@ -465,16 +456,7 @@ def crossing(x_value):
 def test_an_interruption_ends_the_segment_at_that_step():
     # Δt = 10, but the env interrupts when x reaches -0.1 (after 3 steps from -0.4 at full speed).
     env = InterruptSubgoal(make_gate_env(gate=False, goal_range=(0.95, 0.95)), crossing(-0.1))
-    model = HiTS(
-        "MultiInputPolicy",
-        env,
-        subgoal_budget=2,
-        delta_t_max=10.0,
-        testing_fraction=1.0,
-        random_action_fraction=0.0,
-        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9),
-        seed=0,
-    )
+    model = make_static_hits(env, subgoal_budget=2, testing_fraction=1.0)
     force_actions(model, {1: [0.9, 1.0], 0: FULL_SPEED})
     start_rollout(model)
     step(model, 3)
@@ -496,15 +478,7 @@ def test_an_interruption_ends_the_segment_at_that_step():
 
 def test_an_interruption_of_the_last_subgoal_ends_the_episode_through_the_wrapper():
     env = InterruptSubgoal(make_gate_env(gate=False, goal_range=(0.95, 0.95)), crossing(-0.1))
-    model = HiTS(
-        "MultiInputPolicy",
-        env,
-        subgoal_budget=1,
-        delta_t_max=10.0,
-        random_action_fraction=0.0,
-        learner_kwargs=dict(buffer_size=1000, learning_starts=10**9),
-        seed=0,
-    )
+    model = make_static_hits(env, subgoal_budget=1)
     force_actions(model, {1: [0.9, 1.0], 0: FULL_SPEED})
     start_rollout(model)
     assert model._interrupting_envs

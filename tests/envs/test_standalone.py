@@ -30,6 +30,16 @@ def env_modules() -> list[str]:
     return modules
 
 
+def last_line_of(code: str) -> str:
+    """Run ``code`` in a fresh interpreter on this checkout; its last line of output."""
+    environment = {**os.environ, "PYTHONPATH": str(ROOT)}
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=environment, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    return result.stdout.splitlines()[-1]
+
+
 IMPORT_EACH = """
 import importlib, sys
 heavy = {heavy!r}
@@ -49,14 +59,8 @@ def test_every_env_module_imports_without_torch_or_sb3() -> None:
     assert {"sb3_hits_envs.drawbridge.drawbridge", "sb3_hits_envs.platforms.scripted", "sb3_hits_envs.core"} <= set(
         modules
     )
-    code = IMPORT_EACH.format(heavy=HEAVY_MODULES, modules=modules)
-    environment = {**os.environ, "PYTHONPATH": str(ROOT)}
-    result = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, env=environment, capture_output=True, text=True, timeout=120
-    )
-    assert result.returncode == 0, result.stderr
     # The first module whose import loads a heavy module is named (one interpreter, modules imported in turn).
-    assert result.stdout.splitlines()[-1] == "light"
+    assert last_line_of(IMPORT_EACH.format(heavy=HEAVY_MODULES, modules=modules)) == "light"
 
 
 MAKE_EACH = """
@@ -78,10 +82,4 @@ else:
 def test_making_a_registered_env_imports_without_torch_or_sb3() -> None:
     # Registered envs carry HierarchyEpisodeEnd, which lives with the envs for this reason.
     env_ids = ["Drawbridge-v1", "Platforms-v1", "Tennis2D-v1", "MomentumGate-v1", "UR5Reacher-v1"]
-    code = MAKE_EACH.format(heavy=HEAVY_MODULES, env_ids=env_ids)
-    environment = {**os.environ, "PYTHONPATH": str(ROOT)}
-    result = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, env=environment, capture_output=True, text=True, timeout=120
-    )
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.splitlines()[-1] == "light"
+    assert last_line_of(MAKE_EACH.format(heavy=HEAVY_MODULES, env_ids=env_ids)) == "light"
