@@ -186,4 +186,4 @@ MomentumGate-v1:
     gradient_steps: 0.5
     policy_kwargs: {net_arch: [64, 64]}
   low_kwargs: {gamma: 0.99}
-  high_kwargs: {gamma: 0.97}
+  high_kwargs: {gamma: 0.97, hindsight_sampling: transition}  # SB3's draw, as HITS_KWARGS

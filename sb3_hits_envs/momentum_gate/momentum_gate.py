@@ -127,4 +127,7 @@ HITS_KWARGS: dict[str, Any] = {
         "gradient_steps": 0.5,
         "policy_kwargs": {"net_arch": [64, 64]},
     },
+    # SB3's draw at the higher level, the setting these were shown with: on this task the higher level's two draws
+    # are alike over 8 seeds (benchmarks/results/MomentumGate-v1/hindsight_sampling.md: 5 and 4 of 8 reach 0.8).
+    "high_kwargs": {"hindsight_sampling": "transition"},
 }
