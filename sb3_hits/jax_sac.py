@@ -17,7 +17,7 @@ os.environ.setdefault("XLA_FLAGS", SINGLE_THREAD_XLA_FLAGS)
 from collections import OrderedDict  # noqa: E402
 from collections.abc import Callable, Iterator, Mapping, Sequence  # noqa: E402
 from functools import partial  # noqa: E402
-from typing import Any, ClassVar, Literal, NamedTuple  # noqa: E402
+from typing import Any, ClassVar, Literal, NamedTuple, cast  # noqa: E402
 
 import flax.linen as nn  # noqa: E402
 import jax  # noqa: E402
@@ -29,6 +29,7 @@ from flax.training.train_state import TrainState  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 from sbx import SAC as SbxSAC  # noqa: E402
 from sbx.common.distributions import TanhTransformedDistribution  # noqa: E402
+from sbx.common.type_aliases import RLTrainState  # noqa: E402
 from sbx.sac.policies import SACPolicy as SbxSACPolicy  # noqa: E402
 from stable_baselines3.common.buffers import ReplayBuffer  # noqa: E402
 from stable_baselines3.common.noise import ActionNoise  # noqa: E402
@@ -38,6 +39,9 @@ from tensorflow_probability.substrates import jax as tfp  # noqa: E402
 
 from sb3_hits.fast_sac import LOG_SQRT_2PI, SAMPLE_CHUNK, SATURATED_Q, SQUASHED_CRITIC_LOSSES, TANH_EPSILON  # noqa: E402
 from sb3_hits.policies import LogSigmoidCriticMixin  # noqa: E402
+
+# How a critic's outputs are squashed: not, log σ with its own gradient, or log σ with the matching gradient.
+SquashMode = Literal["none", "plain", "matching"]
 
 # torch activation classes (as in SB3 policy_kwargs) and the flax functions computing the same.
 TORCH_ACTIVATIONS: dict[type[th.nn.Module], Callable[[jax.Array], jax.Array]] = {
@@ -139,7 +143,7 @@ class SACStates(NamedTuple):
     """What one gradient step changes: the actor's, the critics' (with targets) and the entropy coefficient's."""
 
     actor: TrainState
-    critic: TrainState
+    critic: RLTrainState
     ent_coef: TrainState
 
 
@@ -194,7 +198,7 @@ def actor_sample(
     :param noise: standard normal draws, shape ``(batch, action_dim)``
     :return: actions in [-1, 1] and log-probabilities, shape ``(batch,)``
     """
-    mean, log_std = actor_def.apply(params, observations, method="gaussian")
+    mean, log_std = cast(tuple[jax.Array, jax.Array], actor_def.apply(params, observations, method="gaussian"))
     scale = jnp.exp(log_std)
     gaussian = mean + noise * scale
     actions = jnp.tanh(gaussian)
@@ -207,7 +211,7 @@ def q_values(
     params: Any,
     observations: jax.Array,
     actions: jax.Array,
-    squash: Literal["none", "plain", "matching"],
+    squash: SquashMode,
     dropout_key: jax.Array,
 ) -> jax.Array:
     """
@@ -216,7 +220,7 @@ def q_values(
     :param squash: ``"none"``; ``"plain"``: ``log(sigmoid(x))``; ``"matching"``: the same values with the matching
         gradient
     """
-    outputs = critic_def.apply(params, observations, actions, rngs={"dropout": dropout_key})
+    outputs = cast(jax.Array, critic_def.apply(params, observations, actions, rngs={"dropout": dropout_key}))
     if squash == "plain":
         return jax.nn.log_sigmoid(outputs)
     if squash == "matching":
@@ -236,7 +240,7 @@ def critic_targets(
 ) -> jax.Array:
     """Soft TD targets ``r + (1 − done) γ (min target Q − α log π)``, aimed at 0 where the squash cannot reach them."""
     next_actions, next_log_prob = actor_sample(actor_def, states.actor.params, batch.next_observations, noise_next)
-    squash = "plain" if settings.squashed_critic else "none"
+    squash: SquashMode = "plain" if settings.squashed_critic else "none"
     next_q = q_values(
         critic_def, states.critic.target_params, batch.next_observations, next_actions, squash, dropout_key
     )
@@ -256,7 +260,7 @@ def critic_loss(
     critic_def: nn.Module,
 ) -> tuple[jax.Array, jax.Array]:
     """Half the sum over critics of their mean squared errors; and the share of saturated Q-values (aux)."""
-    squash = "none"
+    squash: SquashMode = "none"
     if settings.squashed_critic:
         squash = "matching" if settings.matching_gradient else "plain"
     current_q = q_values(critic_def, params, batch.observations, batch.actions, squash, dropout_key)
@@ -277,7 +281,7 @@ def actor_loss(
 ) -> jax.Array:
     """``mean(α log π − min Q)`` through the critics' plain squash (they are not trained by it)."""
     actions, log_prob = actor_sample(actor_def, params, observations, noise)
-    squash = "plain" if settings.squashed_critic else "none"
+    squash: SquashMode = "plain" if settings.squashed_critic else "none"
     critic_params = jax.lax.stop_gradient(critic_params)
     min_q = q_values(critic_def, critic_params, observations, actions, squash, dropout_key).min(axis=0)
     return (ent_coef * log_prob[:, None] - min_q).mean()
@@ -402,7 +406,7 @@ def act(
 ) -> tuple[jax.Array, jax.Array]:
     """Actions in [-1, 1]: ``tanh(mean)`` where ``deterministic``, else a sample; and the next key."""
     key, noise_key = jax.random.split(key)
-    mean, log_std = actor_def.apply(params, observations, method="gaussian")
+    mean, log_std = cast(tuple[jax.Array, jax.Array], actor_def.apply(params, observations, method="gaussian"))
     noise = jax.random.normal(noise_key, mean.shape, dtype=mean.dtype)
     sampled = jnp.tanh(mean + noise * jnp.exp(log_std))
     return jnp.where(deterministic[:, None], jnp.tanh(mean), sampled), key
@@ -429,7 +433,7 @@ class CompileClock:
             cls.backend_compiles += event == COMPILE_EVENTS[-1]
 
 
-jax.monitoring.register_event_duration_secs_listener(CompileClock.listen)
+jax.monitoring.register_event_duration_secs_listener(CompileClock.listen)  # type: ignore[arg-type]
 
 
 class CompiledCalls:
@@ -617,7 +621,8 @@ class JaxSAC(SbxSAC):
         # Strongly typed leaves: a loaded state (never weakly typed) then fits the executables compiled before.
         self._set_jax_state(jax.tree_util.tree_map(strongly_typed, self._jax_state()))
         # Unjitted module definitions (SBX replaces the policy's `apply` by jitted ones).
-        self._actor_def, self._critic_def = self.policy.actor.clone(), self.policy.qf.clone()
+        self._actor_def: GaussianActor = cast(GaussianActor, self.policy.actor.clone())
+        self._critic_def: nn.Module = self.policy.qf.clone()
         self._act_calls = CompiledCalls(partial(act, actor_def=self._actor_def))
         self._build_update()
 
@@ -780,7 +785,8 @@ class JaxSAC(SbxSAC):
                 samples.dones.numpy(),
                 discounts.numpy(),
             )
-            yield first, n_batches, SACBatch(*(stacked_chunk(array, n_batches, batch_size) for array in arrays))
+            chunks = (jnp.asarray(stacked_chunk(array, n_batches, batch_size)) for array in arrays)
+            yield first, n_batches, SACBatch(*chunks)
 
 
 def stacked_chunk(array: np.ndarray, n_batches: int, batch_size: int) -> np.ndarray:
