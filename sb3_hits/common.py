@@ -90,8 +90,9 @@ ROLLOUT_LOOP_KEYS = {
 
 # Version of the algorithms' defaults. Models saved by earlier versions carry no version and are rebuilt with the
 # defaults they were trained with (version 1: HAC's γ 0.98 and penalty −H of the child, HER goals including a
-# transition's own at HAC's levels, SB3's hindsight draw everywhere).
-DEFAULTS_VERSION = 2
+# transition's own at HAC's levels, SB3's hindsight draw everywhere; version 2: HiTS's 1 gradient step per env
+# step at each level).
+DEFAULTS_VERSION = 3
 
 # `learner=` of the hierarchies: the class of every level whose class is not given.
 LEARNERS = ("torch", "jax")

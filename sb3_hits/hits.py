@@ -55,6 +55,14 @@ class _HiTSRollout:
         self.stats = RolloutStats(window)
 
 
+# Without a budget, Δt_max = T / 3: the higher level decides about 6 times per episode while it explores (Δt
+# uniform in [0, Δt_max]). Chosen with the gradient steps below on an untuned timing task
+# (benchmarks/results/own_env/table.md); the paper's envs set their own in rl_zoo_hyperparams/hits.yml.
+SUBGOALS_PER_EPISODE_WITHOUT_BUDGET = 3
+# Gradient steps per env step of each level.
+GRADIENT_STEPS_PER_ENV_STEP = 0.5
+
+
 class HiTS(HierarchicalAlgorithm):
     """
     Hierarchical reinforcement learning with timed subgoals (HiTS), two levels.
@@ -67,9 +75,9 @@ class HiTS(HierarchicalAlgorithm):
 
     :param policy: ``"MultiInputPolicy"`` or a policy class used at both levels
     :param env: a goal-based env declaring ``subgoal_spec`` (or pass ``subgoal_spec``), an env id or a VecEnv
-    :param subgoal_budget: timed subgoals per episode; the episode ends when they are used up.
-        ``None``: no budget (then ``delta_t_max`` is required)
-    :param delta_t_max: Δt_max (default: T / subgoal_budget)
+    :param subgoal_budget: timed subgoals per episode; the episode ends when they are used up. ``None`` (default):
+        no budget, episodes last until the env ends them
+    :param delta_t_max: Δt_max in env steps (default: T / subgoal_budget with a budget, T / 3 without)
     :param delta_t_min: Δt_min, the shortest Δt the higher level may choose
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
     :param high_class: SB3 off-policy class of the higher level (default: the class ``learner`` names; SAC, TD3,
@@ -119,7 +127,7 @@ class HiTS(HierarchicalAlgorithm):
         self,
         policy: str | type,
         env: GymEnv | str | None,
-        subgoal_budget: int | None = 10,
+        subgoal_budget: int | None = None,
         delta_t_max: float | None = None,
         delta_t_min: float = 0.0,
         subgoal_spec: SubgoalSpec | None = None,
@@ -201,14 +209,14 @@ class HiTS(HierarchicalAlgorithm):
     def _resolve_time_scales(self) -> None:
         """Δt_max from T / budget and the testing penalty from the budget, with clear errors."""
         if self.delta_t_max is None:
-            if self.subgoal_budget is None:
-                raise ValueError("Without a subgoal budget, pass `delta_t_max` (the longest Δt in env steps).")
+            subgoals = self.subgoal_budget or SUBGOALS_PER_EPISODE_WITHOUT_BUDGET
             if self.max_episode_steps is None:
                 raise ValueError(
-                    "Cannot derive delta_t_max = T / subgoal_budget: the env has no registered time limit. Pass "
-                    "`delta_t_max=` or `max_episode_steps=`."
+                    f"Cannot derive delta_t_max = T / {'subgoal_budget' if self.subgoal_budget else subgoals}: the "
+                    "env has no registered time limit T. Pass `delta_t_max=` (the longest Δt in env steps) or "
+                    "`max_episode_steps=`."
                 )
-            self.delta_t_max = self.max_episode_steps / self.subgoal_budget
+            self.delta_t_max = self.max_episode_steps / subgoals
         if self.delta_t_max < 1:
             raise ValueError(
                 f"delta_t_max must be at least 1 env step, got {self.delta_t_max}. Raise delta_t_max (or T) or lower "
@@ -234,6 +242,8 @@ class HiTS(HierarchicalAlgorithm):
         defaults: dict[str, Any] = {"gamma": 0.99 if level == 0 else 0.97}
         if level == 1 and self.defaults_version >= 2:
             defaults["hindsight_sampling"] = "copies"
+        if self.defaults_version >= 3:
+            defaults["gradient_steps"] = GRADIENT_STEPS_PER_ENV_STEP
         return defaults
 
     @property

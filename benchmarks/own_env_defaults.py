@@ -1,0 +1,220 @@
+"""
+HiTS's defaults on dynamic tasks nobody tuned for, against SAC+HER (benchmarks/timing_tasks.py).
+
+Each run trains one setting on one task for one seed and evaluates the deterministic policy every
+``--eval-every`` steps on fixed episodes; between evaluations it records what the diagnostics tool measures
+(:mod:`sb3_hits.diagnostics`). A finished run's JSON is skipped on the next call, so a command can be repeated
+after an interruption. Results: ``benchmarks/results/own_env/<task>/<setting>_seed<k>.json`` and ``table.md``.
+
+    python benchmarks/own_env_defaults.py run --task DoorTiming-v0 --setting hits --seeds 0 1 2 --steps 100000
+    python benchmarks/own_env_defaults.py report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import timing_tasks  # (registers the tasks)
+
+RESULTS = Path(__file__).resolve().parent / "results" / "own_env"
+EVAL_SEED = 100_000
+# What a user sets on both algorithms in the issue's trial and the guide: the network, learning rate and batch.
+USER_LEARNER = {"learning_rate": 1e-3, "batch_size": 256, "policy_kwargs": {"net_arch": [64, 64]}}
+
+
+def make_hits(env_id: str, seed: int, learner: str, **hits_kwargs: Any) -> Any:
+    """HiTS on its defaults with the user's network, learning rate and batch, plus ``hits_kwargs``."""
+    from sb3_hits import HiTS
+
+    learner_kwargs = {**USER_LEARNER, **hits_kwargs.pop("learner_kwargs", {})}
+    return HiTS("MultiInputPolicy", env_id, seed=seed, learner=learner, learner_kwargs=learner_kwargs, **hits_kwargs)
+
+
+def make_sac_her(env_id: str, seed: int, learner: str) -> Any:
+    """
+    SB3's SAC with its ``HerReplayBuffer`` (k=4, future) and the user's network, learning rate and batch; training
+    starts after 1,000 steps (SB3's HER cannot sample before the first episode ends).
+    """
+    import gymnasium as gym
+    from stable_baselines3 import SAC, HerReplayBuffer
+
+    return SAC(
+        "MultiInputPolicy",
+        gym.make(env_id),
+        replay_buffer_class=HerReplayBuffer,
+        learning_starts=1000,
+        seed=seed,
+        **USER_LEARNER,
+    )
+
+
+def time_limit(env_id: str) -> int:
+    import gymnasium as gym
+
+    limit = gym.spec(env_id).max_episode_steps
+    assert limit is not None, f"{env_id} is registered with a time limit"
+    return limit
+
+
+# Setting name → model factory ``(env_id, seed, learner)``. "hits" is HiTS on its defaults; the others are what
+# the guide recommended before (a budget of 10) and the alternatives the defaults were chosen among (on
+# DoorTiming-v0 only). HiTS's learner is the run's ``--learner``; SAC+HER is always SB3's SAC.
+SETTINGS: dict[str, Callable[[str, int, str], Any]] = {
+    "hits": make_hits,
+    "hits-budget10": lambda env_id, seed, learner: make_hits(env_id, seed, learner, subgoal_budget=10),
+    "hits-gs1": lambda env_id, seed, learner: make_hits(env_id, seed, learner, learner_kwargs={"gradient_steps": 1.0}),
+    "hits-dt-half-T": lambda env_id, seed, learner: make_hits(
+        env_id, seed, learner, delta_t_max=time_limit(env_id) / 2
+    ),
+    "sac-her": make_sac_her,
+}
+
+
+def evaluate(model: Any, env_id: str, n_episodes: int) -> dict[str, float]:
+    """Deterministic success rate on fixed episodes; for HiTS also the diagnostics of those episodes."""
+    import gymnasium as gym
+
+    from sb3_hits import HiTS
+    from sb3_hits.diagnostics import diagnose
+
+    env = gym.make(env_id)
+    if isinstance(model, HiTS):
+        diagnosis = diagnose(model, env, n_episodes, deterministic=True, seed=EVAL_SEED)
+        return {key: value for key, value in diagnosis.as_dict().items() if isinstance(value, float)}
+    successes = []
+    for episode in range(n_episodes):
+        observation, _ = env.reset(seed=EVAL_SEED + episode)
+        success, done = False, False
+        while not done:
+            action, _ = model.predict(observation, deterministic=True)
+            observation, _, terminated, truncated, info = env.step(action)
+            success |= bool(info.get("is_success", False))
+            done = terminated or truncated
+        successes.append(success)
+    return {"success_rate": float(np.mean(successes))}
+
+
+def run_path(task: str, setting: str, seed: int) -> Path:
+    return RESULTS / task / f"{setting}_seed{seed}.json"
+
+
+def run_one(task: str, setting: str, seed: int, steps: int, eval_every: int, eval_episodes: int, learner: str) -> None:
+    """Train one seed, evaluating every ``eval_every`` steps; writes the JSON when done (skips a finished one)."""
+    import torch
+
+    torch.set_num_threads(1)
+    path = run_path(task, setting, seed)
+    if path.exists() and json.loads(path.read_text())["steps"] >= steps:
+        print(f"{path.name}: done")
+        return
+    model = SETTINGS[setting](task, seed, learner)
+    rows: list[dict[str, float]] = []
+    start = time.time()
+    while model.num_timesteps < steps:
+        model.learn(eval_every, reset_num_timesteps=False)
+        row = {
+            "steps": int(model.num_timesteps),
+            "minutes": (time.time() - start) / 60,
+            **evaluate(model, task, eval_episodes),
+        }
+        rows.append(row)
+        print(
+            f"{task} {setting} seed {seed}: " + ", ".join(f"{key} {value:.3g}" for key, value in row.items()),
+            flush=True,
+        )
+    record = {
+        "task": task,
+        "setting": setting,
+        "seed": seed,
+        "learner": "SB3 SAC" if setting.startswith("sac") else learner,
+        "steps": steps,
+        "eval_every": eval_every,
+        "eval_episodes": eval_episodes,
+        "command": " ".join(["python", "benchmarks/own_env_defaults.py", *sys.argv[1:]]),
+        "rows": rows,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=1))
+
+
+def load_runs() -> list[dict[str, Any]]:
+    return [json.loads(path.read_text()) for path in sorted(RESULTS.glob("*/*.json"))]
+
+
+def success_at(record: dict[str, Any], steps: int) -> float | None:
+    """Success rate at the last evaluation at or before ``steps`` (``None`` if the run has not got there)."""
+    if record["rows"][-1]["steps"] < steps:
+        return None
+    values = [row["success_rate"] for row in record["rows"] if row["steps"] <= steps]
+    return values[-1] if values else None
+
+
+def report(checkpoints: list[int]) -> str:
+    """Markdown table: per task and setting, mean ± std of the seeds' success at each checkpoint."""
+    runs = load_runs()
+    lines = [
+        "# HiTS's defaults on tasks nobody tuned for, against SAC+HER",
+        "",
+        "Deterministic success rate on fixed evaluation episodes, mean ± std over seeds (each seed's value in",
+        'brackets). `hits` is `HiTS("MultiInputPolicy", env_id)` with nothing else; `sac-her` is SB3\'s SAC with',
+        "`HerReplayBuffer`, net [64, 64], lr 1e-3, batch 256. The defaults were chosen on "
+        + ", ".join(timing_tasks.TUNING_TASKS)
+        + " only; the other tasks were kept out of that choice.",
+        "",
+        "| task | setting | learner | seeds | "
+        + " | ".join(f"{steps:,} steps" for steps in checkpoints)
+        + " | min per 1e5 |",
+        "|---|---|---|---|" + "---|" * len(checkpoints) + "---|",
+    ]
+    keys = sorted({(run["task"], run["setting"], run["learner"]) for run in runs})
+    for task, setting, learner in keys:
+        group = [run for run in runs if (run["task"], run["setting"], run["learner"]) == (task, setting, learner)]
+        cells = []
+        for steps in checkpoints:
+            values = [value for value in (success_at(run, steps) for run in group) if value is not None]
+            if not values:
+                cells.append("–")
+                continue
+            seeds = ", ".join(f"{value:.2f}" for value in values)
+            cells.append(f"{np.mean(values):.2f} ± {np.std(values):.2f} ({seeds})")
+        minutes = np.mean([run["rows"][-1]["minutes"] / run["rows"][-1]["steps"] * 1e5 for run in group])
+        lines.append(f"| {task} | {setting} | {learner} | {len(group)} | " + " | ".join(cells) + f" | {minutes:.1f} |")
+    lines += ["", "Produced by:", ""]
+    lines += sorted({f"    {run['command']}" for run in runs})
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="train settings × seeds on a task (finished runs are skipped)")
+    run.add_argument("--task", required=True, choices=sorted(timing_tasks.TASKS))
+    run.add_argument("--setting", required=True, choices=sorted(SETTINGS))
+    run.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    run.add_argument("--steps", type=int, default=100_000)
+    run.add_argument("--eval-every", type=int, default=10_000)
+    run.add_argument("--eval-episodes", type=int, default=20)
+    run.add_argument("--learner", choices=["torch", "jax"], default="torch", help="HiTS's learner")
+    table = commands.add_parser("report", help="write benchmarks/results/own_env/table.md")
+    table.add_argument("--checkpoints", type=int, nargs="+", default=[20_000, 40_000, 60_000])
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        for seed in args.seeds:
+            run_one(args.task, args.setting, seed, args.steps, args.eval_every, args.eval_episodes, args.learner)
+    else:
+        text = report(args.checkpoints)
+        (RESULTS / "table.md").write_text(text)
+        print(text)
+
+
+if __name__ == "__main__":
+    main()
