@@ -41,13 +41,19 @@ def make_hits(env_id: str, seed: int, learner: str, **hits_kwargs: Any) -> Any:
 
 def make_sac_her(env_id: str, seed: int, learner: str) -> Any:
     """
-    SB3's SAC with its ``HerReplayBuffer`` (k=4, future) and the user's network, learning rate and batch; training
-    starts after 1,000 steps (SB3's HER cannot sample before the first episode ends).
+    SAC with SB3's ``HerReplayBuffer`` (k=4, future) and the user's network, learning rate and batch: SB3's SAC
+    (``learner="torch"``) or the JAX learner of the hierarchies' levels (``"jax"``). Training starts after 1,000
+    steps (SB3's HER cannot sample before the first episode ends).
     """
     import gymnasium as gym
     from stable_baselines3 import SAC, HerReplayBuffer
 
-    return SAC(
+    sac_class = SAC
+    if learner == "jax":
+        from sb3_hits.jax_sac import JaxSAC
+
+        sac_class = JaxSAC
+    return sac_class(
         "MultiInputPolicy",
         gym.make(env_id),
         replay_buffer_class=HerReplayBuffer,
@@ -67,7 +73,7 @@ def time_limit(env_id: str) -> int:
 
 # Setting name → model factory ``(env_id, seed, learner)``. "hits" is HiTS on its defaults; the others are what
 # the guide recommended before (a budget of 10) and the alternatives the defaults were chosen among (on
-# DoorTiming-v0 only). HiTS's learner is the run's ``--learner``; SAC+HER is always SB3's SAC.
+# DoorTiming-v0 only). ``--learner jax`` runs both HiTS's levels and SAC+HER on the JAX SAC.
 SETTINGS: dict[str, Callable[[str, int, str], Any]] = {
     "hits": make_hits,
     "hits-budget10": lambda env_id, seed, learner: make_hits(env_id, seed, learner, subgoal_budget=10),
@@ -135,7 +141,7 @@ def run_one(task: str, setting: str, seed: int, steps: int, eval_every: int, eva
         "task": task,
         "setting": setting,
         "seed": seed,
-        "learner": "SB3 SAC" if setting.startswith("sac") else learner,
+        "learner": learner if not setting.startswith("sac") or learner == "jax" else "SB3 SAC",
         "steps": steps,
         "eval_every": eval_every,
         "eval_episodes": eval_episodes,
@@ -203,7 +209,9 @@ def main(argv: list[str] | None = None) -> None:
     run.add_argument("--steps", type=int, default=100_000)
     run.add_argument("--eval-every", type=int, default=10_000)
     run.add_argument("--eval-episodes", type=int, default=20)
-    run.add_argument("--learner", choices=["torch", "jax"], default="torch", help="HiTS's learner")
+    run.add_argument(
+        "--learner", choices=["torch", "jax"], default="torch", help="HiTS's levels' and SAC+HER's (torch: SB3's SAC)"
+    )
     table = commands.add_parser("report", help="write benchmarks/results/own_env/table.md")
     table.add_argument("--checkpoints", type=int, nargs="+", default=[20_000, 40_000, 60_000])
     args = parser.parse_args(argv)

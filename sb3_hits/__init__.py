@@ -1,6 +1,8 @@
 """sb3-hits: hierarchical RL with timed subgoals (HiTS) and HAC for Stable-Baselines3."""
 
 from sb3_hits.buffers import HierarchicalReplayBuffer, HindsightSampling
+from sb3_hits.diagnostics import DiagnosticsCallback, diagnose
+from sb3_hits.env_checker import check_env
 from sb3_hits.fast_sac import ConcatExtractor, FastSAC
 from sb3_hits.hac import HAC
 from sb3_hits.hits import HiTS
@@ -12,6 +14,7 @@ from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd, InterruptSubg
 __all__ = [
     "HAC",
     "ConcatExtractor",
+    "DiagnosticsCallback",
     "EpisodeEndRule",
     "FastSAC",
     "HiTS",
@@ -22,6 +25,8 @@ __all__ = [
     "LogSigmoidCriticMixin",
     "SubgoalSpec",
     "TimedGoalWrapper",
+    "check_env",
+    "diagnose",
     "load_env_plugins",
     "negative_critic_policy",
 ]

@@ -96,7 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sb3-hits", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    commands = parser.add_subparsers(dest="command", required=True, metavar="{train,enjoy,tune,plot}")
+    commands = parser.add_subparsers(
+        dest="command", required=True, metavar="{train,enjoy,tune,plot,check-env,diagnose}"
+    )
 
     train = commands.add_parser("train", help="train a model (rl-zoo's ExperimentManager)")
     _common(train)
@@ -157,6 +159,30 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("-f", "--log-folder", default="logs", help="rl-zoo log folder (default: logs)")
     plot.add_argument("--metric", choices=("success", "return"), default=None, help="default: the env's objective")
     plot.add_argument("-o", "--output", default="learning_curves.png", help="PNG file")
+    check = commands.add_parser("check-env", help="check an env for hierarchical use: spaces, rewards, subgoals")
+    check.add_argument("--env", required=True, help="environment id")
+    check.add_argument("--gym-packages", nargs="+", default=[], help="modules to import that register envs")
+    check.add_argument("--subgoal-budget", type=int, default=None, help="the budget you will train with")
+    check.add_argument("--delta-t-max", type=float, default=None, help="the Δt_max you will train with")
+    check.add_argument("--n-steps", type=int, default=2000, help="random-action steps measured (default: 2000)")
+    check.add_argument("--seed", type=int, default=0, help="seed of the random episodes")
+    check.add_argument("--num-threads", type=int, default=1, help=argparse.SUPPRESS)
+
+    diagnose = commands.add_parser("diagnose", help="what a saved HiTS model's levels do, and what is wrong")
+    diagnose.add_argument("--env", required=True, help="environment id")
+    diagnose.add_argument("-f", "--log-folder", default="logs", help="rl-zoo log folder (default: logs)")
+    diagnose.add_argument("--gym-packages", nargs="+", default=[], help="modules to import that register envs")
+    diagnose.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE", help="keyword arguments of the env")
+    diagnose.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
+    diagnose.add_argument("--device", default="auto", help="PyTorch device (default: auto)")
+    diagnose.add_argument("--num-threads", type=int, default=1, help="PyTorch threads (default: 1)")
+    diagnose.set_defaults(algo="hits")
+    diagnose.add_argument("--model", default=None, help="model zip (default: the latest run's final model)")
+    diagnose.add_argument("--exp-id", type=int, default=0, help="run number <env>_<n> (default 0: the latest)")
+    diagnose.add_argument("--load-best", action="store_true", help="the run's best model")
+    diagnose.add_argument("--load-checkpoint", type=int, default=None, help="the run's checkpoint at N steps")
+    diagnose.add_argument("-n", "--n-episodes", type=int, default=20, help="episodes (default: 20)")
+    diagnose.add_argument("--stochastic", action="store_true", help="the exploring policy instead of the mean")
     return parser
 
 
@@ -350,7 +376,51 @@ def plot(args: argparse.Namespace) -> pathlib.Path:
     return pathlib.Path(args.output)
 
 
-COMMANDS = {"train": train, "enjoy": enjoy, "tune": tune, "plot": plot}
+def check_env(args: argparse.Namespace) -> Any:
+    """Check an env for hierarchical use; print and return the report."""
+    import warnings
+
+    from sb3_hits.env_checker import EnvCheckError
+    from sb3_hits.env_checker import check_env as check
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the report lists the warnings itself
+        try:
+            report = check(
+                args.env,
+                subgoal_budget=args.subgoal_budget,
+                delta_t_max=args.delta_t_max,
+                n_steps=args.n_steps,
+                seed=args.seed,
+                warn=False,
+            )
+        except EnvCheckError as error:
+            raise CliError(f"{error}") from error
+    print(report)
+    return report
+
+
+def diagnose(args: argparse.Namespace) -> Any:
+    """Diagnose a saved HiTS model on its env; print and return the diagnosis."""
+    import gymnasium as gym
+
+    from sb3_hits.diagnostics import diagnose as measure
+    from sb3_hits.diagnostics import format_diagnosis
+    from sb3_hits.zoo.enjoy import load_model
+
+    path, env_kwargs = _model_path(args)
+    env_kwargs.update(parse_key_values(args.env_kwargs) or {})
+    env = gym.make(args.env, **env_kwargs)
+    model = load_model("hits", path, env, device=args.device)
+    diagnosis = measure(model, env, args.n_episodes, deterministic=not args.stochastic, seed=args.seed)
+    policy = "exploring" if args.stochastic else "deterministic"
+    print(f"{path} on {args.env}, {args.n_episodes} episodes of the {policy} policy:\n")
+    print(format_diagnosis(diagnosis))
+    env.close()
+    return diagnosis
+
+
+COMMANDS = {"train": train, "enjoy": enjoy, "tune": tune, "plot": plot, "check-env": check_env, "diagnose": diagnose}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

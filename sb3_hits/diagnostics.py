@@ -130,6 +130,8 @@ def _run_episode(model: HiTS, env: gym.Env, seed: int | None, deterministic: boo
 
 def _high_entropy_coefficient(model: HiTS) -> float | None:
     learner = model.high
+    if hasattr(learner, "min_q_numpy"):  # the JAX learner
+        return float(learner.entropy_coefficient)
     log_coefficient = getattr(learner, "log_ent_coef", None)
     if isinstance(log_coefficient, th.Tensor):
         return float(log_coefficient.detach().exp().item())
@@ -140,12 +142,16 @@ def _high_entropy_coefficient(model: HiTS) -> float | None:
 
 
 def _high_initial_q(model: HiTS, observations: list[dict[str, np.ndarray]]) -> float | None:
-    """Mean of the higher level's (smaller) Q at these observations and its mean action; torch learners only."""
+    """Mean of the higher level's (smaller) Q at these observations and its mean action."""
     learner = model.high
-    critic, actor = getattr(learner, "critic", None), getattr(learner, "actor", None)
-    if not isinstance(critic, th.nn.Module) or not isinstance(actor, th.nn.Module) or not observations:
+    if not observations:
         return None
     batch = {key: np.stack([observation[key] for observation in observations]) for key in observations[0]}
+    if hasattr(learner, "min_q_numpy"):  # the JAX learner
+        return float(learner.min_q_numpy(batch, learner.act_numpy(batch, deterministic=True)).mean())
+    critic, actor = getattr(learner, "critic", None), getattr(learner, "actor", None)
+    if not isinstance(critic, th.nn.Module) or not isinstance(actor, th.nn.Module):
+        return None
     with th.no_grad():
         tensors, _ = learner.policy.obs_to_tensor(batch)
         actions = actor(tensors, deterministic=True)

@@ -724,6 +724,26 @@ class JaxSAC(SbxSAC):
         actions, self.key = self._act_calls(self.policy.actor_state.params, flat, self.key, mask)
         return np.asarray(actions)
 
+    def min_q_numpy(self, observations: dict[str, np.ndarray] | np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """
+        The smaller of the critics' Q-values (squashed as in training) for a batch of NumPy observations and actions.
+
+        :param observations: a Dict observation of arrays with a batch axis (or a flat array)
+        :param actions: actions in [-1, 1], shape ``(batch, action_dim)``
+        :return: shape ``(batch,)``
+        """
+        squash: SquashMode = "plain" if self.squashed_critic else "none"
+        flat = jnp.asarray(self._flat_observations(observations))
+        values = q_values(
+            self._critic_def, self.policy.qf_state.params, flat, jnp.asarray(actions), squash, self.key
+        )
+        return np.asarray(values.min(axis=0)[:, 0])
+
+    @property
+    def entropy_coefficient(self) -> float:
+        """The current entropy coefficient α."""
+        return float(self.ent_coef.apply({"params": self.ent_coef_state.params}))
+
     def _flat_observations(self, observations: dict[str, Any] | np.ndarray) -> np.ndarray:
         """Float32 observations, Dict entries concatenated in the space's key order."""
         if self._observation_keys is None:

@@ -55,7 +55,7 @@ def test_load_makes_an_env_id_into_its_env_and_keeps_the_saved_level_count(tmp_p
 
 def test_checked_constructors_keep_their_signatures_and_accept_numpy_numbers() -> None:
     parameters = inspect.signature(HiTS.__init__).parameters
-    assert parameters["subgoal_budget"].annotation == "int | None" and parameters["subgoal_budget"].default == 10
+    assert parameters["subgoal_budget"].annotation == "int | None" and parameters["subgoal_budget"].default is None
     model = hits(subgoal_budget=np.int64(4), delta_t_max=np.float32(10.0))
     assert model.subgoal_budget == 4 and model.delta_t_max == 10.0
 
