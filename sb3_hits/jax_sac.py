@@ -734,9 +734,7 @@ class JaxSAC(SbxSAC):
         """
         squash: SquashMode = "plain" if self.squashed_critic else "none"
         flat = jnp.asarray(self._flat_observations(observations))
-        values = q_values(
-            self._critic_def, self.policy.qf_state.params, flat, jnp.asarray(actions), squash, self.key
-        )
+        values = q_values(self._critic_def, self.policy.qf_state.params, flat, jnp.asarray(actions), squash, self.key)
         return np.asarray(values.min(axis=0)[:, 0])
 
     @property
