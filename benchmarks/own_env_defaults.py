@@ -42,8 +42,9 @@ def make_hits(env_id: str, seed: int, learner: str, **hits_kwargs: Any) -> Any:
 def make_sac_her(env_id: str, seed: int, learner: str) -> Any:
     """
     SAC with SB3's ``HerReplayBuffer`` (k=4, future) and the user's network, learning rate and batch: SB3's SAC
-    (``learner="torch"``) or the JAX learner of the hierarchies' levels (``"jax"``). Training starts after 1,000
-    steps (SB3's HER cannot sample before the first episode ends).
+    (``learner="torch"``) or the JAX learner of the hierarchies' levels (``"jax"``). It trains as the hierarchies
+    do, after every episode, one gradient step per env step of the episode; training starts after 1,000 steps
+    (SB3's HER cannot sample before the first episode ends).
     """
     import gymnasium as gym
     from stable_baselines3 import SAC, HerReplayBuffer
@@ -58,6 +59,8 @@ def make_sac_her(env_id: str, seed: int, learner: str) -> Any:
         gym.make(env_id),
         replay_buffer_class=HerReplayBuffer,
         learning_starts=1000,
+        train_freq=(1, "episode"),
+        gradient_steps=-1,
         seed=seed,
         **USER_LEARNER,
     )
@@ -170,11 +173,13 @@ def report(checkpoints: list[int]) -> str:
     lines = [
         "# HiTS's defaults on tasks nobody tuned for, against SAC+HER",
         "",
-        "Deterministic success rate on fixed evaluation episodes, mean ± std over seeds (each seed's value in",
-        'brackets). `hits` is `HiTS("MultiInputPolicy", env_id)` with nothing else; `sac-her` is SB3\'s SAC with',
-        "`HerReplayBuffer`, net [64, 64], lr 1e-3, batch 256. The defaults were chosen on "
-        + ", ".join(timing_tasks.TUNING_TASKS)
-        + " only; the other tasks were kept out of that choice.",
+        "Deterministic success rate on fixed evaluation episodes (20 per evaluation), mean ± std over seeds (each",
+        "seed's value in brackets). Both algorithms get what a user sets on either: the network [64, 64], learning",
+        "rate 1e-3 and batch 256. `hits` is HiTS on its defaults otherwise; `hits-<change>` changes one default;",
+        "`sac-her` is SAC with SB3's `HerReplayBuffer` (k = 4, future), trained as the hierarchies are, after every",
+        "episode with one gradient step per env step. The learner column names the SAC implementation of both.",
+        "The defaults were chosen on " + ", ".join(timing_tasks.TUNING_TASKS) + " only; the other tasks were kept",
+        "out of that choice.",
         "",
         "| task | setting | learner | seeds | "
         + " | ".join(f"{steps:,} steps" for steps in checkpoints)
@@ -194,6 +199,29 @@ def report(checkpoints: list[int]) -> str:
             cells.append(f"{np.mean(values):.2f} ± {np.std(values):.2f} ({seeds})")
         minutes = np.mean([run["rows"][-1]["minutes"] / run["rows"][-1]["steps"] * 1e5 for run in group])
         lines.append(f"| {task} | {setting} | {learner} | {len(group)} | " + " | ".join(cells) + f" | {minutes:.1f} |")
+    lines += [
+        "",
+        "What the HiTS runs' levels do at their last evaluation (sb3_hits.diagnose on the evaluation episodes; mean",
+        "over seeds): timed subgoals achieved when due, the mean Δt chosen (of Δt_max), subgoals per episode, and",
+        "the share of episodes that the subgoal budget ended before T.",
+        "",
+        "| task | setting | learner | success | subgoals achieved | mean Δt (Δt_max) | subgoals per episode "
+        "| ended by the budget |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task, setting, learner in keys:
+        group = [run for run in runs if (run["task"], run["setting"], run["learner"]) == (task, setting, learner)]
+        last = [run["rows"][-1] for run in group]
+        if "mean_delta_t" not in last[0]:
+            continue
+        achieved = [row["subgoal_achievement_rate"] for row in last if row.get("subgoal_achievement_rate") is not None]
+        lines.append(
+            f"| {task} | {setting} | {learner} | {np.mean([row['success_rate'] for row in last]):.2f} | "
+            f"{np.mean(achieved) if achieved else float('nan'):.2f} | "
+            f"{np.mean([row['mean_delta_t'] for row in last]):.1f} ({last[0]['delta_t_max']:.0f}) | "
+            f"{np.mean([row['subgoals_per_episode'] for row in last]):.1f} | "
+            f"{np.mean([row['budget_ended'] for row in last]):.2f} |"
+        )
     lines += ["", "Produced by:", ""]
     lines += sorted({f"    {run['command']}" for run in runs})
     return "\n".join(lines) + "\n"
