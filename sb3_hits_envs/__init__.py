@@ -26,6 +26,13 @@ while it is open) on which HiTS learns in minutes, used by the quick start and t
 stepped as the original did) beside the pymunk ``Platforms-v1`` and ``Tennis2D-v1``, to compare the engines.
 """
 
+import importlib
+import importlib.abc
+import importlib.machinery
+import importlib.util
+import sys
+from types import ModuleType
+
 from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from sb3_hits_envs.core import SubgoalRenderMixin, SubgoalSpec
@@ -62,5 +69,45 @@ def register_envs() -> None:
                 additional_wrappers=(_EPISODE_END,),
             )
 
+
+# Modules of the flat layout that models saved before the subpackages name (a SubgoalSpec's f_G, an env class).
+_MOVED_MODULES = {
+    "sb3_hits_envs.base": "sb3_hits_envs.core",
+    "sb3_hits_envs._mujoco": "sb3_hits_envs.mujoco.mujoco_env",
+    "sb3_hits_envs.ur5": "sb3_hits_envs.mujoco.ur5",
+    "sb3_hits_envs.pendulum": "sb3_hits_envs.mujoco.pendulum",
+    "sb3_hits_envs.ant_four_rooms": "sb3_hits_envs.mujoco.ant_four_rooms",
+    "sb3_hits_envs.ball_in_cup": "sb3_hits_envs.mujoco.ball_in_cup",
+    "sb3_hits_envs.platforms_box2d": "sb3_hits_envs.platforms.platforms_box2d",
+    "sb3_hits_envs.tennis2d_box2d": "sb3_hits_envs.tennis2d.tennis2d_box2d",
+}
+
+
+class _MovedModuleLoader(importlib.abc.Loader):
+    """Loads an old module name as a view of the module that now holds its code."""
+
+    def __init__(self, new_name: str) -> None:
+        self.new_name = new_name
+
+    def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
+        return ModuleType(spec.name)
+
+    def exec_module(self, module: ModuleType) -> None:
+        moved = importlib.import_module(self.new_name)
+        module.__dict__.update({key: value for key, value in vars(moved).items() if not key.startswith("__")})
+
+
+class _MovedModuleFinder(importlib.abc.MetaPathFinder):
+    """Finds the old module names of ``_MOVED_MODULES``, imported only when a saved model asks for them."""
+
+    def find_spec(
+        self, fullname: str, path: object = None, target: object = None
+    ) -> importlib.machinery.ModuleSpec | None:
+        new_name = _MOVED_MODULES.get(fullname)
+        return None if new_name is None else importlib.util.spec_from_loader(fullname, _MovedModuleLoader(new_name))
+
+
+if not any(isinstance(finder, _MovedModuleFinder) for finder in sys.meta_path):
+    sys.meta_path.append(_MovedModuleFinder())
 
 register_envs()
