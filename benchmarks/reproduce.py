@@ -65,8 +65,17 @@ from crash_safe import (
     write_csv_atomic,
     write_pointer,
 )
+from run_records import (
+    defaults_version_of,
+    is_current,
+    learner_label,
+    merged_command,
+    settings_flags,
+    settings_label,
+)
 
 from sb3_hits.cli import HYPERPARAMS_DIR
+from sb3_hits.common import DEFAULTS_VERSION
 
 if TYPE_CHECKING:
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -104,6 +113,7 @@ PAPER: dict[str, tuple[float, dict[str, float]]] = {
     "PendulumHAC-v1": (1.5e5, {"hits": 0.95, "hac": 0.9, "sac": 0.0}),
     "UR5Reacher-v1": (1.5e5, {"hits": 1.0, "hac": 1.0, "sac": 1.0}),
     "AntFourRooms-v1": (1.2e6, {"hits": 0.92, "hac": 0.95, "sac": 0.32}),
+    "BallInCup-v1": (3e5, {"hits": 960, "hac": 910, "sac": 970}),
 }
 # The paper's Platforms and Tennis2D ran on Box2D.
 PAPER["PlatformsBox2D-v1"] = PAPER["Platforms-v1"]
@@ -118,10 +128,23 @@ PAPER_MINUTES_PER_1E5 = {
 }
 PAPER_MINUTES_PER_1E5["PlatformsBox2D-v1"] = PAPER_MINUTES_PER_1E5["Platforms-v1"]
 PAPER_MINUTES_PER_1E5["Tennis2DBox2D-v1"] = PAPER_MINUTES_PER_1E5["Tennis2D-v1"]
-# The overview's algorithms and their colours.
+# The overview's algorithms and their colours, the algorithms every panel names when it has no run of one, and
+# the envs of the paper it draws (its Fig. 4).
 OVERVIEW_ALGOS = {"hits": "tab:blue", "hac": "tab:orange", "hac_time": "tab:green", "sac": "tab:red"}
-# Where the README's Status table reports tagged runs (``--tag``) rather than the yml's settings: the released
-# code's testing (``released``) on Platforms and Tennis2D, and on Platforms the best setting measured beside it.
+OVERVIEW_PANEL_ALGOS = ("hits", "hac", "sac")
+ALGO_LABELS = {"hits": "HiTS", "hac": "HAC", "hac_time": "HAC+time", "sac": "SAC+HER"}
+OVERVIEW_ENVS = (
+    "Platforms-v1",
+    "Drawbridge-v1",
+    "Tennis2D-v1",
+    "PendulumHAC-v1",
+    "UR5Reacher-v1",
+    "AntFourRooms-v1",
+    "BallInCup-v1",
+)
+# The earlier runs the overview draws where an algorithm has no run on the current defaults, if not its untagged
+# ones: those the README's Status table reported, the released code's testing (``released``) on Platforms and
+# Tennis2D, and on Platforms the best setting measured beside it.
 OVERVIEW_TAGS: dict[str, dict[str, list[str]]] = {
     "Platforms-v1": {"hits": ["released", "copies"]},
     "PlatformsBox2D-v1": {"hits": ["released"]},
@@ -714,6 +737,7 @@ def train_seed(job: dict[str, Any], folder: pathlib.Path, csv_path: pathlib.Path
     if checkpoint is not None:
         record = json.loads(csv_path.with_suffix(".json").read_text())
         warn_if_settings_differ(record, job)
+        record_defaults_version(record, folder, csv_path.with_suffix(".json"))
         # The evaluation schedule is part of the run: a resumed run keeps its own.
         job = {**job, "eval_every": record["eval_every"], "eval_episodes": record["eval_episodes"]}
         record_target(record, job["steps"], csv_path.with_suffix(".json"))
@@ -730,13 +754,16 @@ def train_seed(job: dict[str, Any], folder: pathlib.Path, csv_path: pathlib.Path
     else:
         settings = apply_overrides(load_settings(algo, env_id, job.get("hyperparams")), job.get("overrides", []))
         env_kwargs = job.get("env_kwargs", {})
+        recorded_settings = copy.deepcopy(settings)  # SB3 writes into the dicts it is given
         model = make_model(algo, env_id, seed, settings, job.get("learner", "FastSAC"), env_kwargs)
         rows, elapsed = 0, 0.0
         write_csv_atomic(csv_path, CSV_FIELDS + TRAINING_FIELDS, [])
         record = {
             **job,
+            "learner": job.get("learner", "FastSAC"),
+            "defaults_version": getattr(model, "defaults_version", DEFAULTS_VERSION),
             "command": command_of(job),
-            "settings": settings,
+            "settings": recorded_settings,
             "squashed_critic_loss": critic_losses(model),
             "hindsight_sampling": hindsight_sampling(model),
         }
@@ -874,6 +901,21 @@ def record_target(record: dict[str, Any], steps: int, record_path: pathlib.Path)
     write_atomic(record_path, json.dumps(record, default=str) + "\n")
 
 
+def record_defaults_version(record: dict[str, Any], folder: pathlib.Path, record_path: pathlib.Path) -> None:
+    """
+    A run recorded before records held the defaults version gets it at its resume, read from its saved model
+    (:func:`run_records.defaults_version_of`), so that it stays in its table's section.
+
+    :param record: the run's json record
+    :param folder: the run's checkpoint folder
+    :param record_path: where the record is kept
+    """
+    if record.get("defaults_version") is not None:
+        return
+    record["defaults_version"] = defaults_version_of(record, checkpoint_files(folder) / "model.zip")
+    write_atomic(record_path, json.dumps(record, default=str) + "\n")
+
+
 def command_of(job: dict[str, Any]) -> str:
     """The command line that trains (or resumes) this run."""
     command = (
@@ -948,14 +990,137 @@ def read_runs(env_id: str) -> dict[str, dict[int, list[dict[str, float]]]]:
     return runs
 
 
-def run_learner(env_id: str, algo: str, seed: int) -> str:
-    """The learner class a run trains its levels with (runs recorded before FastSAC existed used SB3's SAC)."""
-    record = RESULTS / env_id / f"{algo}_seed{seed}.json"
-    return json.loads(record.read_text()).get("learner", "SAC") if record.exists() else "?"
+def run_record(env_id: str, run: str) -> dict[str, Any]:
+    """
+    A run's JSON record.
+
+    :param env_id: the run's env
+    :param run: the run's name with its seed, e.g. ``hits-jax_seed0``
+    :return: the record (empty if the run has none)
+    """
+    path = RESULTS / env_id / f"{run}.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def run_defaults_version(env_id: str, run: str) -> int:
+    """
+    The algorithms' defaults version a run was made on (:func:`run_records.defaults_version_of`: its record's,
+    else its saved model's).
+
+    :param env_id: the run's env
+    :param run: the run's name with its seed
+    """
+    folder = RESULTS / env_id / "checkpoints" / run
+    model_zip = checkpoint_files(folder) / "model.zip" if folder.exists() else None
+    return defaults_version_of(run_record(env_id, run), model_zip)
+
+
+def split_by_defaults(
+    env_id: str, runs: Mapping[str, dict[int, list[dict[str, float]]]]
+) -> tuple[dict[str, dict[int, list[dict[str, float]]]], dict[str, dict[int, list[dict[str, float]]]]]:
+    """
+    An env's runs made on the current defaults and those made on earlier ones (a seed on its own: a run whose
+    seeds were started on different versions shows in both).
+
+    :param env_id: the env
+    :param runs: ``{run name without seed: {seed: rows}}`` (:func:`read_runs`)
+    :return: the current runs and the earlier ones, in the same form
+    """
+    current: dict[str, dict[int, list[dict[str, float]]]] = {}
+    history: dict[str, dict[int, list[dict[str, float]]]] = {}
+    for name, seeds in runs.items():
+        for seed, rows in seeds.items():
+            on_current = is_current(run_defaults_version(env_id, f"{name}_seed{seed}"))
+            (current if on_current else history).setdefault(name, {})[seed] = rows
+    return current, history
+
+
+def entry_settings_today(record: Mapping[str, Any]) -> dict[str, Any] | None:
+    """
+    The settings a run's command would give a new run today: its hyperparameter file's entry with its overrides.
+
+    :param record: the run's JSON record
+    :return: the settings, ``None`` when they cannot be built (the entry or the file is gone)
+    """
+    try:
+        hyperparams = pathlib.Path(record["hyperparams"]) if record.get("hyperparams") else None
+        return apply_overrides(load_settings(record["algo"], record["env"], hyperparams), record.get("overrides") or [])
+    except (KeyError, FileNotFoundError, ValueError):
+        return None
+
+
+def run_labels(env_id: str, name: str, seeds: Mapping[int, Any], compare_entry: bool = True) -> tuple[str, str, str]:
+    """
+    What a table row names about how a run was made, from its seeds' records.
+
+    :param env_id: the env
+    :param name: the run's name without seed
+    :param seeds: the run's seeds (keys are used)
+    :param compare_entry: say so where the hyperparameter file's entry has changed since the run started
+    :return: the learner(s), the settings (``defaults`` or the flags) and the command (its seeds merged)
+    """
+    records = {seed: run_record(env_id, f"{name}_seed{seed}") for seed in seeds}
+    learners = dict.fromkeys(learner_label(record) for record in records.values())
+    settings = dict.fromkeys(
+        settings_label(record, entry_settings_today(record) if compare_entry else None) for record in records.values()
+    )
+    command = merged_command({seed: record.get("command", "?") for seed, record in records.items()})
+    return ", ".join(learners), "; ".join(settings), command
+
+
+def table_row(
+    env_id: str, name: str, seeds: dict[int, list[dict[str, float]]], metric: str, compare_entry: bool = True
+) -> str:
+    """
+    One row of an env's table: a run's seeds summarised beside the paper's value, with how the run was made.
+
+    :param env_id: the env
+    :param name: the run's name without seed (``hits``, ``hits-jax``)
+    :param seeds: ``{seed: evaluation rows}``
+    :param metric: ``success_rate`` or ``mean_return``
+    :param compare_entry: see :func:`run_labels`
+    """
+    steps, mean, std = mean_curve(seeds, metric)
+    reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
+    first = ", ".join(first_success(rows) for rows in seeds.values())
+    per_1e5 = ", ".join(f"{rows[-1]['wall_seconds'] / rows[-1]['steps'] * 1e5 / 60:.1f}" for rows in seeds.values())
+    recent = ", ".join(f"{np.mean([row[metric] for row in rows[-5:]]):.3f}" for rows in seeds.values())
+    paper_steps, paper_values = PAPER.get(env_id, (None, {}))
+    base_algo = name.split("-")[0]
+    paper = f"{paper_values[base_algo]} at {paper_steps:.1e}" if base_algo in paper_values else "–"
+    # SPEC gives one runtime per env, for the paper's method: shown on HiTS's rows only.
+    known = base_algo == "hits" and env_id in PAPER_MINUTES_PER_1E5
+    original = f"{PAPER_MINUTES_PER_1E5[env_id]:.1f} min" if known else "–"
+    learners, settings, command = run_labels(env_id, name, seeds, compare_entry)
+    return (
+        f"| {name} | {learners} | {settings} | {len(seeds)} | {reached} | {first} "
+        f"| {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} | {recent} | {paper} | {per_1e5} min | {original} "
+        f"| `{command}` |"
+    )
+
+
+TABLE_HEADER = [
+    "| run | learner | settings | seeds | steps reached (per seed) | first success (per seed) | mean ± std at the last "
+    "common evaluation | mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) "
+    "| the original's | command |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def table_section(
+    env_id: str, runs: Mapping[str, dict[int, list[dict[str, float]]]], metric: str, compare_entry: bool = True
+) -> list[str]:
+    """The header and rows of a table of runs (by run name); ``compare_entry``: see :func:`run_labels`."""
+    rows = [table_row(env_id, name, seeds, metric, compare_entry) for name, seeds in sorted(runs.items())]
+    return TABLE_HEADER + rows
 
 
 def report(env_id: str) -> None:
-    """Write ``benchmarks/results/<env>/curves.png`` and ``table.md`` from the runs' CSVs."""
+    """
+    Write ``benchmarks/results/<env>/curves.png``, ``seeds.png``, ``subgoals.png`` and ``table.md`` from the runs'
+    CSVs: the runs on the current defaults first, those on earlier defaults in a history section (dashed in
+    ``curves.png``).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -967,36 +1132,39 @@ def report(env_id: str) -> None:
     metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
     plot_seeds(env_id, runs, metric)
     plot_subgoal_achievement(env_id, runs)
+    current, history = split_by_defaults(env_id, runs)
     figure, axis = plt.subplots(figsize=(6.5, 4))
+    for section, style, note in ((current, "-", ""), (history, "--", ", earlier defaults")):
+        for name, seeds in sorted(section.items()):
+            steps, mean, std = mean_curve(seeds, metric)
+            (line,) = axis.plot(steps, mean, ls=style, label=f"{name} ({len(seeds)} seeds{note})")
+            axis.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2 if not note else 0.08)
     table = [
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
         "",
-        "| algo | seeds | learner | steps reached (per seed) | first success (per seed) | mean ± std at the last "
-        "common evaluation | mean of each seed's last 5 evaluations | paper | wall-clock per 1e5 steps (per seed) "
-        "| the original's |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"## On the current defaults (version {DEFAULTS_VERSION})",
+        "",
+        *(table_section(env_id, current, metric) if current else ["No run on the current defaults yet."]),
     ]
-    for algo, seeds in sorted(runs.items()):
-        steps, mean, std = mean_curve(seeds, metric)
-        axis.plot(steps, mean, label=f"{algo} ({len(seeds)} seeds)")
-        axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
-        reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
-        first = ", ".join(first_success(rows) for rows in seeds.values())
-        per_1e5 = ", ".join(f"{rows[-1]['wall_seconds'] / rows[-1]['steps'] * 1e5 / 60:.1f}" for rows in seeds.values())
-        learners = ", ".join(run_learner(env_id, algo, seed) for seed in seeds)
-        recent = ", ".join(f"{np.mean([row[metric] for row in rows[-5:]]):.3f}" for rows in seeds.values())
-        paper_steps, paper_values = PAPER.get(env_id, (None, {}))
-        base_algo = algo.split("-")[0]
-        paper = f"{paper_values[base_algo]} at {paper_steps:.1e}" if base_algo in paper_values else "–"
-        # SPEC gives one runtime per env, for the paper's method: shown on HiTS's rows only.
-        known = base_algo == "hits" and env_id in PAPER_MINUTES_PER_1E5
-        original = f"{PAPER_MINUTES_PER_1E5[env_id]:.1f} min" if known else "–"
-        table.append(
-            f"| {algo} | {len(seeds)} | {learners} | {reached} | {first} "
-            f"| {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} "
-            f"| {recent} | {paper} | {per_1e5} min | {original} |"
-        )
-    commands = sorted(json.loads(path.read_text())["command"] for path in (RESULTS / env_id).glob("*_seed*.json"))
+    if history:
+        table += [
+            "",
+            "## History (earlier defaults)",
+            "",
+            f"Runs made before the algorithms' defaults reached version {DEFAULTS_VERSION}"
+            " (`sb3_hits.common.DEFAULTS_VERSION` says what changed):",
+            "their `defaults` are those of their time, so they do not compare with the runs above.",
+            "",
+            *table_section(env_id, history, metric, compare_entry=False),
+        ]
+    table += [
+        "",
+        "Settings: `defaults` is the hyperparameter file's entry (`rl_zoo_hyperparams/<algo>.yml`) as it was when",
+        'the run started, else the flags that changed it; "the yml entry has changed since" marks runs on the',
+        "current defaults whose entry differs today. Each command is resumable (started again it continues from",
+        "its last checkpoint);",
+        f"then `python benchmarks/reproduce.py report --env {env_id}`.",
+    ]
     if env_id in PAPER_MINUTES_PER_1E5:
         table += [
             "",
@@ -1004,12 +1172,6 @@ def report(env_id: str) -> None:
             "without naming the algorithm; shown on the HiTS rows); here one core of this 2-core machine per run,",
             "often beside other runs.",
         ]
-    table += [
-        "",
-        "Produced by (each resumable; then `python benchmarks/reproduce.py report --env " + env_id + "`):",
-        "",
-    ]
-    table += [f"    {command}" for command in commands]
     table += resume_notes(env_id)
     save_curves(figure, axis, metric, env_id, RESULTS / env_id / "curves.png")
     write_table(table, RESULTS / env_id / "table.md")
@@ -1086,64 +1248,132 @@ def mean_curve(seeds: Mapping[Any, list[dict[str, float]]], metric: str) -> tupl
 
 
 def overview_runs(
-    env_id: str, runs: Mapping[str, dict[int, list[dict[str, float]]]]
-) -> list[tuple[str, str, dict[int, list[dict[str, float]]]]]:
+    env_id: str,
+    current: Mapping[str, dict[int, list[dict[str, float]]]],
+    history: Mapping[str, dict[int, list[dict[str, float]]]],
+    flagged: set[str],
+) -> list[tuple[str, str, dict[int, list[dict[str, float]]], bool]]:
     """
-    The runs of an env that the overview draws: those the README's Status table reports.
+    The runs of an env that the overview draws, per algorithm: its runs on the current defaults and the
+    hyperparameter file's settings (every learner); where it has none, the earlier runs the README's Status table
+    reported (:data:`OVERVIEW_TAGS`, else the untagged ones).
 
     :param env_id: the env
-    :param runs: ``{run name without seed: {seed: rows}}`` (:func:`read_runs`)
-    :return: ``(run name, algorithm, seeds)`` per drawn run, by algorithm, then in :data:`OVERVIEW_TAGS` order
+    :param current: the runs on the current defaults (:func:`split_by_defaults`)
+    :param history: the runs on earlier defaults
+    :param flagged: names of runs whose settings are not the file's (``--set``, ``--env-kwarg``, ``--hyperparams``)
+    :return: ``(run name, algorithm, seeds, on the current defaults)`` per drawn run, by algorithm
     """
     drawn = []
     for algo in OVERVIEW_ALGOS:
+        names = sorted(name for name in current if name.split("-")[0] == algo and name not in flagged)
+        if names:
+            drawn += [(name, algo, current[name], True) for name in names]
+            continue
         for tag in OVERVIEW_TAGS.get(env_id, {}).get(algo, [""]):
             name = f"{algo}-{tag}" if tag else algo
-            if name in runs:
-                drawn.append((name, algo, runs[name]))
+            if name in history:
+                drawn.append((name, algo, history[name], False))
     return drawn
+
+
+def flagged_runs(env_id: str, runs: Mapping[str, dict[int, Any]]) -> set[str]:
+    """The names of an env's runs with a seed whose record names flags that changed its settings."""
+    return {
+        name
+        for name, seeds in runs.items()
+        if any(settings_flags(run_record(env_id, f"{name}_seed{seed}")) for seed in seeds)
+    }
 
 
 def overview() -> None:
     """
-    Write ``benchmarks/results/overview.png``: one panel per env with runs (the paper's Fig. 4 layout).
-
-    Per env it draws the runs the README's Status table reports (:func:`overview_runs`), with the paper's final
-    value as a dotted line per algorithm.
+    Write ``benchmarks/results/overview.png``: one panel per env of the paper (:data:`OVERVIEW_ENVS`), its
+    runs per :func:`overview_runs` (those on earlier defaults dashed and labelled so), the paper's values as
+    dotted lines and, where an algorithm or the whole panel has no run yet, a note that says so.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    drawn_by_env = {env_id: overview_runs(env_id, read_runs(env_id)) for env_id in PAPER}
-    env_ids = [env_id for env_id, drawn in drawn_by_env.items() if drawn]
-    if not env_ids:
-        raise SystemExit(f"No runs under {RESULTS}.")
-    figure, axes = plt.subplots(1, len(env_ids), figsize=(4.2 * len(env_ids), 3.4), squeeze=False)
-    for axis, env_id in zip(axes[0], env_ids):
-        metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
-        paper_steps, paper_values = PAPER[env_id]
-        lines_of_algo: dict[str, int] = {}
-        for name, algo, seeds in drawn_by_env[env_id]:
-            color = OVERVIEW_ALGOS[algo]
-            style = ("-", "--", "-.")[lines_of_algo.get(algo, 0) % 3]  # an algorithm's second setting is dashed
-            lines_of_algo[algo] = lines_of_algo.get(algo, 0) + 1
-            steps, mean, std = mean_curve(seeds, metric)
-            axis.plot(steps, mean, color=color, ls=style, label=f"{name} ({len(seeds)})")
-            axis.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15)
-        for algo in lines_of_algo:
-            if algo in paper_values:
-                axis.axhline(paper_values[algo], color=OVERVIEW_ALGOS[algo], ls=":", lw=1)
-        axis.set(title=f"{env_id} (dotted: paper at {paper_steps:.2g})", xlabel="env steps")
-        axis.set_ylabel(metric.replace("_", " "))
-        axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
-        axis.grid(alpha=0.3)
-        axis.legend(fontsize=7)
+    n_columns = 4
+    n_rows = -(-(len(OVERVIEW_ENVS) + 1) // n_columns)  # one more panel for the key
+    figure, axes = plt.subplots(n_rows, n_columns, figsize=(4.4 * n_columns, 3.5 * n_rows), squeeze=False)
+    for axis, env_id in zip(axes.flat, OVERVIEW_ENVS):
+        runs = read_runs(env_id)
+        current, history = split_by_defaults(env_id, runs)
+        draw_overview_panel(axis, env_id, overview_runs(env_id, current, history, flagged_runs(env_id, runs)))
+    key = axes.flat[len(OVERVIEW_ENVS)]
+    handles = [Line2D([], [], color=color, label=ALGO_LABELS[algo]) for algo, color in OVERVIEW_ALGOS.items()]
+    handles += [
+        Line2D([], [], color="gray", ls="-", label=f"current defaults (version {DEFAULTS_VERSION})"),
+        Line2D([], [], color="gray", ls="--", label="earlier defaults (history)"),
+        Line2D([], [], color="gray", ls=":", label="the paper's value"),
+    ]
+    key.legend(handles=handles, loc="center", frameon=False, title="mean ± std over seeds (n)")
+    key.axis("off")
+    for axis in axes.flat[len(OVERVIEW_ENVS) + 1 :]:
+        axis.set_visible(False)
     figure.tight_layout()
     figure.savefig(RESULTS / "overview.png", dpi=110)
     plt.close(figure)
-    print(f"wrote {RESULTS / 'overview.png'} ({', '.join(env_ids)})")
+    print(f"wrote {RESULTS / 'overview.png'} ({', '.join(OVERVIEW_ENVS)})")
+
+
+def draw_overview_panel(
+    axis: Any, env_id: str, drawn: list[tuple[str, str, dict[int, list[dict[str, float]]], bool]]
+) -> None:
+    """
+    One env's panel of the overview.
+
+    :param axis: the panel
+    :param env_id: the env
+    :param drawn: :func:`overview_runs`'s runs
+    """
+    metric = "mean_return" if env_id in RETURN_ENVS else "success_rate"
+    paper_steps, paper_values = PAPER[env_id]
+    lines_of_algo: dict[str, int] = {}
+    for name, algo, seeds, on_current in drawn:
+        # Earlier defaults are dashed; an algorithm's further runs get darker, then lighter shades of its colour.
+        color = shade(OVERVIEW_ALGOS[algo], lines_of_algo.get(algo, 0))
+        lines_of_algo[algo] = lines_of_algo.get(algo, 0) + 1
+        steps, mean, std = mean_curve(seeds, metric)
+        label = f"{name} ({len(seeds)}{'' if on_current else ', earlier defaults'})"
+        axis.plot(steps, mean, color=color, ls="-" if on_current else "--", label=label)
+        axis.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15 if on_current else 0.06)
+    for algo, value in paper_values.items():
+        axis.axhline(value, color=OVERVIEW_ALGOS[algo], ls=":", lw=1.2)
+    missing = [ALGO_LABELS[algo] for algo in OVERVIEW_PANEL_ALGOS if algo not in lines_of_algo]
+    if not drawn:
+        no_run = {"facecolor": "white", "edgecolor": "none"}
+        axis.text(0.5, 0.5, "no run yet", transform=axis.transAxes, ha="center", va="center", fontsize=13, bbox=no_run)
+        axis.set_xlim(0, paper_steps)
+    elif missing:
+        axis.text(0.98, 0.02, f"no run yet: {', '.join(missing)}", transform=axis.transAxes, ha="right", fontsize=7)
+    axis.set(title=f"{env_id} (dotted: paper at {paper_steps:.2g})", xlabel="env steps")
+    axis.set_ylabel(metric.replace("_", " "))
+    axis.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+    axis.grid(alpha=0.3)
+    if drawn:
+        axis.legend(fontsize=6.5, loc="best")
+
+
+def shade(color: str, index: int) -> tuple[float, float, float]:
+    """
+    The ``index``-th shade of a colour: itself, then darker, then lighter (cycling), for an algorithm's runs.
+
+    :param color: a matplotlib colour
+    :param index: the run's place among its algorithm's runs in a panel
+    :return: RGB
+    """
+    from matplotlib.colors import to_rgb
+
+    rgb = np.array(to_rgb(color))
+    towards, weight = [(rgb, 0.0), (np.zeros(3), 0.4), (np.ones(3), 0.45)][index % 3]
+    red, green, blue = (1 - weight) * rgb + weight * towards
+    return float(red), float(green), float(blue)
 
 
 def runs_by_learner(

@@ -157,6 +157,7 @@ PendulumHAC-v1:
     - {ent_coef: 9.59e-5, goal_selection_strategy: episode, hindsight_sampling: transition}
     - {ent_coef: 0.3715, gamma: 0.99}
 
+# The released configuration (RELEASED_CONFIGS §3.4): per-level learning rates, 17 subgoals of at most 27 actions.
 AntFourRooms-v1:
   n_timesteps: !!float 1.2e6
   policy: MultiInputPolicy
@@ -171,8 +172,9 @@ AntFourRooms-v1:
     learning_starts: 10000  # not given
     policy_kwargs: {net_arch: [64, 64, 64]}
   level_kwargs:
-    - {learning_rate: 1.652e-3, ent_coef: 0.04873}
-    - {learning_rate: 1.291e-3, ent_coef: auto, target_entropy: -4.80}
+    - {buffer_size: 1200000, learning_rate: 1.652e-3, ent_coef: 0.04873}
+    # Released: α tuned towards -4.80 from log α = -5 (auto_0.00674 = e^-5), α's learning rate 1.29e-3.
+    - {learning_rate: 1.291e-3, ent_coef: auto_0.00674, target_entropy: -4.80}
 
 # Ball in cup maximises a return: the top level is rewarded with the env return minus c (paper Eq. 4), with an
 # unsquashed critic.

@@ -139,6 +139,8 @@ PendulumHAC-v1:
   low_kwargs: {ent_coef: auto, target_entropy: -2.6, gamma: 0.99}
   high_kwargs: {ent_coef: 2.525, gamma: 0.99}  # Pendulum's higher level discounts with 0.99
 
+# The released configuration (RELEASED_CONFIGS §3.4), whose search also tuned each level's learning rate and the
+# budget: Δt_max = 700 / 22 ≈ 31.8, Δt_min 19; the lower level's thresholds are the env's (0.4, 0.4, 0.2, 0.8, 0.8).
 AntFourRooms-v1:
   n_timesteps: !!float 1.2e6
   policy: MultiInputPolicy

@@ -1,7 +1,8 @@
 # SAC+HER baseline (stable_baselines3.SAC with HerReplayBuffer) in rl-zoo's format, one entry per environment
-# of sb3_hits_envs. SPEC §5 gives tuned values for Platforms and Drawbridge; "gradient steps per env step" g
-# becomes SB3's train_freq / gradient_steps (g = 0.5: one gradient step every 2 env steps). The critic is SB3's
-# ordinary one. The discount is not given by the paper: 0.99 is not tuned.
+# of sb3_hits_envs. SPEC §5 gives tuned values for Platforms and Drawbridge, RELEASED_CONFIGS §3.4 for
+# AntFourRooms; "gradient steps per env step" g becomes SB3's train_freq / gradient_steps (g = 0.5: one gradient
+# step every 2 env steps). The critic is SB3's ordinary one. The discount is not given by the paper: 0.99 is not
+# tuned.
 
 Platforms-v1:
   n_timesteps: !!float 5e6
@@ -130,18 +131,22 @@ PendulumHAC-v1:  # not tuned
   gamma: 0.99
   policy_kwargs: {net_arch: [32, 32]}
 
-AntFourRooms-v1:  # not tuned
+# The released configuration (RELEASED_CONFIGS §3.4): α tuned towards -7.94 from log α = -1 (auto_0.368 = e^-1),
+# with α's learning rate 2.40e-3 (SB3: the learning rate).
+AntFourRooms-v1:
   n_timesteps: !!float 1.2e6
   policy: MultiInputPolicy
+  buffer_size: 1200000  # the whole run's transitions
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: {n_sampled_goal: 3, goal_selection_strategy: future}
-  learning_rate: 3.0e-4
-  tau: 0.005
-  ent_coef: auto
+  learning_rate: 2.404e-3
+  tau: 0.003290
+  ent_coef: auto_0.368
+  target_entropy: -7.94
   batch_size: 1024
-  train_freq: 10
+  train_freq: 14  # ≈ 0.07 gradient steps per env step
   gradient_steps: 1
-  learning_starts: 10000
+  learning_starts: 10000  # not given
   gamma: 0.99
   policy_kwargs: {net_arch: [64, 64, 64]}
 

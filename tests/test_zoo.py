@@ -186,6 +186,16 @@ def test_samplers_cover_both_levels_and_convert_back() -> None:
     assert "delta_t_cost" not in sampled
 
 
+def test_hits_sampler_tunes_the_subgoal_cost_of_the_return_form() -> None:
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    trial = study.ask()
+    sampled = sample_hits_params(trial, 1, 1, {"level_action_dims": [1, 3], "high_reward": "return"})
+    assert "delta_t_cost" not in sampled
+    assert sampled["subgoal_cost"] == trial.params["subgoal_cost"]
+    assert 1e-2 <= sampled["subgoal_cost"] <= 10.0
+    assert convert_level_params(trial.params) == sampled
+
+
 def test_metric_and_failure_return_per_env() -> None:
     assert default_metric("Drawbridge-v1") == default_metric("BallInCup-v1") == "return"
     assert default_metric("Platforms-v1") == "success"

@@ -183,7 +183,11 @@ class HierarchyExperimentManager(ExperimentManager):
     def sampler_args(self) -> dict[str, Any]:
         """What the project's samplers need beyond rl-zoo's arguments, e.g. each level's action size."""
         if self._sampler_extra is None:
-            extra: dict[str, Any] = {"tune_budget": self.tune_budget, "n_levels": n_levels_of(self.algo, self._entry)}
+            extra: dict[str, Any] = {
+                "tune_budget": self.tune_budget,
+                "n_levels": n_levels_of(self.algo, self._entry),
+                "high_reward": self._entry.get("high_reward", "goal"),
+            }
             if self.algo in HIERARCHICAL_ALGOS:
                 # A probe model tells the levels' action sizes (HiTS's higher level: subgoal + Δt).
                 probe = self._trial_model(cap_buffer_sizes(self.algo, copy.deepcopy(self._hyperparams), 100), seed=0)

@@ -1,13 +1,14 @@
 """
 Optuna samplers of the search the paper ran (SPEC §5): per level the learning rate, τ and the entropy
-coefficient (fixed value or SAC's automatic tuning with a target entropy), HiTS's Δt cost w, optionally the
-subgoal budget.
+coefficient (fixed value or SAC's automatic tuning with a target entropy), HiTS's Δt cost w (its subgoal cost c
+where the higher level is rewarded with the env's return), optionally the subgoal budget.
 
 They follow rl-zoo's convention: ``sample_*(trial, n_actions, n_envs, additional_args)`` suggests raw values
 and returns them converted to hyperparameters by :func:`convert_level_params`, which also turns a finished
 trial's ``params`` back into hyperparameters. Level keys come out as ``low.learning_rate`` / ``high.tau`` (see
 :mod:`sb3_hits.zoo.hyperparams`). ``additional_args`` may give ``level_action_dims`` (the action size of each
-level, for the range of the target entropy), ``n_levels`` (HAC) and ``tune_budget`` (``(min, max)`` or ``None``).
+level, for the range of the target entropy), ``n_levels`` (HAC), ``tune_budget`` (``(min, max)`` or ``None``) and
+``high_reward`` (HiTS's reward form of the higher level, ``"goal"`` when not given).
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ import optuna
 
 # Suffixes of per-level parameters, and parameters of the whole hierarchy.
 LEVEL_PARAMS = ("learning_rate", "tau", "ent_mode", "ent_coef", "target_entropy")
-HIERARCHY_PARAMS = ("delta_t_cost", "subgoal_budget")
+HIERARCHY_PARAMS = ("delta_t_cost", "subgoal_cost", "subgoal_budget")
+# Range of HiTS's cost per subgoal, w of the "goal" form and c of the "return" form (log-uniform).
+COST_RANGE = (1e-2, 10.0)
 
 
 def sample_level(trial: optuna.Trial, prefix: str, action_dim: int) -> None:
@@ -54,7 +57,8 @@ def _sample_hierarchy(trial: optuna.Trial, n_actions: int, additional_args: dict
 
 def sample_hits_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
-    HiTS: both levels and w, the Δt cost of the higher level's reward ("goal" form).
+    HiTS: both levels and the cost in the higher level's reward: w, the Δt cost of the ``"goal"`` form, or c, the
+    cost per subgoal of the ``"return"`` form (paper Eq. 4; the ``"goal"`` form's w is unused there).
 
     :param trial: the trial
     :param n_actions: the env's action size
@@ -63,7 +67,8 @@ def sample_hits_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
     :return: hyperparameters with level keys (``low.tau``, ...)
     """
     _sample_hierarchy(trial, n_actions, additional_args, n_levels=2)
-    trial.suggest_float("delta_t_cost", 1e-2, 10.0, log=True)
+    cost = "subgoal_cost" if additional_args.get("high_reward") == "return" else "delta_t_cost"
+    trial.suggest_float(cost, *COST_RANGE, log=True)
     return convert_level_params(trial.params)
 
 
