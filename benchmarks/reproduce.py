@@ -1161,9 +1161,8 @@ def report(env_id: str) -> None:
         "",
         "Settings: `defaults` is the hyperparameter file's entry (`rl_zoo_hyperparams/<algo>.yml`) as it was when",
         'the run started, else the flags that changed it; "the yml entry has changed since" marks runs on the',
-        "current defaults whose entry differs today. Each command is resumable (started again it continues from",
-        "its last checkpoint);",
-        f"then `python benchmarks/reproduce.py report --env {env_id}`.",
+        "current defaults whose entry differs today. Each command is resumable (started again, it continues from",
+        f"its last checkpoint); then `python benchmarks/reproduce.py report --env {env_id}`.",
     ]
     if env_id in PAPER_MINUTES_PER_1E5:
         table += [

@@ -219,6 +219,12 @@ def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_co
     reproduce.run_seed(job)
     folder, csv_path = reproduce.run_paths("hits", "MomentumGate-v1", 0)
     assert (reproduce.checkpoint_files(folder) / "model.zip").exists() and reproduce.buffer_path(folder).exists()
+    record_path = csv_path.with_suffix(".json")
+    record = json.loads(record_path.read_text())
+    assert record["defaults_version"] == reproduce.DEFAULTS_VERSION and record["learner"] == "FastSAC"
+    # A run recorded before records held the version gets it from its saved model when it resumes.
+    del record["defaults_version"]
+    record_path.write_text(json.dumps(record))
     # A run recorded before the training columns existed: its old rows keep them empty after the resume.
     lines = csv_path.read_text().splitlines()
     assert lines[0].split(",") == list(reproduce.CSV_FIELDS + reproduce.TRAINING_FIELDS)
@@ -231,7 +237,8 @@ def test_a_run_stops_at_its_checkpoint_and_resumes_with_its_rows_and_training_co
     # MomentumGate's episodes are 100 steps: by 450 steps the windows hold episodes and timed subgoals.
     assert 0.0 <= rows[2]["train_success_rate"] <= 1.0 and 0.0 <= rows[2]["subgoal_achievement_rate"] <= 1.0
     assert 1.0 <= rows[2]["mean_delta_t"] <= 50.0
-    assert json.loads(csv_path.with_suffix(".json").read_text())["steps"] == 450
+    resumed = json.loads(record_path.read_text())
+    assert resumed["steps"] == 450 and resumed["defaults_version"] == reproduce.DEFAULTS_VERSION
     reproduce.report("MomentumGate-v1")
     written = sorted(path.name for path in (tmp_path / "results" / "MomentumGate-v1").glob("*.*"))
     assert written == ["curves.png", "hits_seed0.csv", "hits_seed0.json", "seeds.png", "subgoals.png", "table.md"]
@@ -329,20 +336,95 @@ def test_mean_curve_lines_runs_up_by_step_not_by_row() -> None:
         reproduce.mean_curve({0: seeds[0][:1], 1: seeds[1]}, "m")
 
 
-def test_overview_draws_the_runs_the_status_table_reports() -> None:
+def test_overview_draws_runs_on_the_current_defaults_else_the_earlier_ones_the_status_table_reported() -> None:
     rows = [{"steps": 1000.0, "success_rate": 0.0}]
-    names = ["hits", "hits-released", "hits-copies", "hits-ent2", "hac", "hac-sb3sac", "sac-x"]
-    runs = {name: {seed: rows for seed in range(len(name))} for name in names}  # seeds: the name's length
-    # Platforms: the released code's testing and the stored copies for HiTS, untagged baselines; no sac run.
-    drawn = reproduce.overview_runs("Platforms-v1", runs)
-    assert [(name, algo, len(seeds)) for name, algo, seeds in drawn] == [
-        ("hits-released", "hits", 13),
-        ("hits-copies", "hits", 11),
-        ("hac", "hac", 3),
+    history_names = ["hits", "hits-released", "hits-copies", "hits-ent2", "hac", "hac-sb3sac", "sac-x"]
+    history = {name: {seed: rows for seed in range(len(name))} for name in history_names}  # seeds: name's length
+    # Platforms without current runs: the released code's testing and the stored copies for HiTS, untagged HAC.
+    drawn = reproduce.overview_runs("Platforms-v1", {}, history, set())
+    assert [(name, algo, len(seeds), on_current) for name, algo, seeds, on_current in drawn] == [
+        ("hits-released", "hits", 13, False),
+        ("hits-copies", "hits", 11, False),
+        ("hac", "hac", 3, False),
     ]
-    # Elsewhere every algorithm's untagged runs.
-    assert [name for name, _, _ in reproduce.overview_runs("Drawbridge-v1", runs)] == ["hits", "hac"]
-    assert reproduce.overview_runs("Tennis2D-v1", {"hits": runs["hits"]}) == []
+    # Current runs on the file's settings replace an algorithm's earlier ones, every learner; flagged ones do not.
+    current = {"hits-v2": {0: rows}, "hits-v2-jax": {0: rows, 1: rows}, "hits-transition": {0: rows}}
+    drawn = reproduce.overview_runs("Drawbridge-v1", current, history, {"hits-transition"})
+    assert [(name, on_current) for name, _, _, on_current in drawn] == [
+        ("hits-v2", True),
+        ("hits-v2-jax", True),
+        ("hac", False),
+    ]
+    assert reproduce.overview_runs("Tennis2D-v1", {}, {"hits": history["hits"]}, set()) == []
+
+
+def test_overview_has_a_panel_for_each_of_the_papers_seven_envs(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    assert reproduce.OVERVIEW_ENVS == (
+        "Platforms-v1", "Drawbridge-v1", "Tennis2D-v1", "PendulumHAC-v1", "UR5Reacher-v1", "AntFourRooms-v1",
+        "BallInCup-v1",
+    )  # fmt: skip
+    assert set(reproduce.OVERVIEW_ENVS) <= set(reproduce.PAPER)
+    assert reproduce.PAPER["BallInCup-v1"] == (3e5, {"hits": 960, "hac": 910, "sac": 970})
+    reproduce.overview()  # no runs at all: every panel says so
+    assert (tmp_path / "overview.png").stat().st_size > 0
+
+
+def test_shades_of_an_algorithms_colour() -> None:
+    assert reproduce.shade("#ff0000", 0) == (1.0, 0.0, 0.0)
+    assert reproduce.shade("#ff0000", 1) == pytest.approx((0.6, 0.0, 0.0))
+    assert reproduce.shade("#ff0000", 2) == pytest.approx((1.0, 0.45, 0.45))
+    assert reproduce.shade("#ff0000", 3) == (1.0, 0.0, 0.0)
+
+
+def write_run(folder: pathlib.Path, run: str, record: dict[str, Any], successes: list[float]) -> None:
+    """A run's CSV (evaluations at 1000, 2000, ... steps, 60 s per 1000) and JSON record."""
+    rows = "".join(f"{1000 * (k + 1)},{value},-1.0,{60.0 * (k + 1)}\n" for k, value in enumerate(successes))
+    (folder / f"{run}.csv").write_text("steps,success_rate,mean_return,wall_seconds\n" + rows)
+    (folder / f"{run}.json").write_text(json.dumps(record))
+
+
+def test_the_table_puts_runs_on_earlier_defaults_in_a_history_section_naming_learner_settings_and_command(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    folder = tmp_path / "MomentumGate-v1"
+    folder.mkdir()
+    settings = reproduce.load_settings("hits", "MomentumGate-v1")
+    base = {"algo": "hits", "env": "MomentumGate-v1", "steps": 2000, "eval_every": 1000, "eval_episodes": 1}
+    for seed in (0, 1):
+        record = {**base, "seed": seed, "learner": "jax", "tag": "v2-jax", "overrides": [], "settings": settings}
+        record |= {"defaults_version": reproduce.DEFAULTS_VERSION, "command": reproduce.command_of(record)}
+        write_run(folder, f"hits-v2-jax_seed{seed}", record, [0.0, 1.0 - seed])
+    # Recorded before versions (and learners) were: SB3's SAC on the defaults of its time, with a flag.
+    old = {**base, "seed": 0, "tag": "wide", "overrides": ["learner_kwargs.tau=0.1"]}
+    write_run(folder, "hits-wide_seed0", {**old, "command": reproduce.command_of({**old, "learner": "SAC"})}, [0.5])
+    # On the current defaults, but the file's entry has changed since.
+    changed = {**base, "seed": 0, "learner": "FastSAC", "tag": "", "overrides": [], "defaults_version": 2}
+    changed |= {"settings": {**settings, "subgoal_budget": 3}, "command": reproduce.command_of(changed)}
+    write_run(folder, "hits_seed0", changed, [1.0])
+    current, history = reproduce.split_by_defaults("MomentumGate-v1", reproduce.read_runs("MomentumGate-v1"))
+    assert sorted(current) == ["hits", "hits-v2-jax"] and sorted(history) == ["hits-wide"]
+    reproduce.report("MomentumGate-v1")
+    table = (folder / "table.md").read_text()
+    main_part, history_part = table.split("## History (earlier defaults)")
+    assert f"## On the current defaults (version {reproduce.DEFAULTS_VERSION})" in main_part
+    command = (
+        "python benchmarks/reproduce.py run --algo hits --env MomentumGate-v1 --seeds 0 1 --steps 2000 "
+        "--eval-every 1000 --eval-episodes 1 --learner jax --tag v2-jax"
+    )
+    # Seeds at 2,000 steps: 1.0 and 0.0; each seed's last evaluations 0.5 and 0.0; 60 s per 1000 steps: 100 min per 1e5.
+    assert (
+        "| hits-v2-jax | JaxSAC (JAX) | defaults | 2 | 2,000, 2,000 | 2,000, – | 0.500 ± 0.500 at 2,000 "
+        f"| 0.500, 0.000 | – | 100.0, 100.0 min | – | `{command}` |"
+    ) in main_part
+    assert "| hits | FastSAC (torch) | defaults (the yml entry has changed since) | 1 |" in main_part
+    assert (
+        "| hits-wide | SB3 SAC (torch) | --set learner_kwargs.tau=0.1 | 1 | 1,000 | 1,000 | 0.500 ± 0.000 at 1,000 "
+    ) in history_part
+    assert "hits-wide" not in main_part and "hits-v2-jax" not in history_part
 
 
 def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_steps(
