@@ -60,7 +60,12 @@ GAIT_FREQUENCY = 0.6
 """Radians of the trot's phase per env step (0.3 s)."""
 WAYPOINT_RADIUS = 0.6
 # Doorway centres between adjacent rooms (room indices as ROOM_SIGNS: 0 (+,+), then counter-clockwise).
-DOORWAYS = {(0, 1): (0.0, 5.0), (1, 2): (-5.0, 0.0), (2, 3): (0.0, -5.0), (0, 3): (5.0, 0.0)}
+DOORWAYS: dict[tuple[int, int], tuple[float, float]] = {
+    (0, 1): (0.0, 5.0),
+    (1, 2): (-5.0, 0.0),
+    (2, 3): (0.0, -5.0),
+    (0, 3): (5.0, 0.0),
+}
 # How far before and after a doorway's centre the route runs straight through it.
 DOORWAY_LEAD = 2.0
 
@@ -202,7 +207,8 @@ def route(start_room: int, goal_room: int, goal_xy: np.ndarray) -> list[np.ndarr
     rooms.append(goal_room)
     waypoints = []
     for here, there in itertools.pairwise(rooms):
-        door = np.array(DOORWAYS[tuple(sorted((here, there)))])  # type: ignore[index]
+        first, second = sorted((here, there))
+        door = np.array(DOORWAYS[(first, second)], dtype=np.float64)
         across = (ROOM_SIGNS[there] - ROOM_SIGNS[here]) / 2  # unit vector from one room to the other
         waypoints += [door - DOORWAY_LEAD * across, door + DOORWAY_LEAD * across]
     return [*waypoints, goal_xy]
