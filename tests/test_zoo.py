@@ -196,6 +196,15 @@ def test_hits_sampler_tunes_the_subgoal_cost_of_the_return_form() -> None:
     assert convert_level_params(trial.params) == sampled
 
 
+def test_the_tuner_tells_the_sampler_the_entrys_reward_form(tmp_path: pathlib.Path) -> None:
+    pytest.importorskip("dm_control")
+    for env_id, reward_form in (("BallInCup-v1", "return"), ("MomentumGate-v1", "goal")):
+        manager = make_manager("hits", env_id, tmp_path)
+        model, _ = manager.setup_experiment()
+        model.env.close()
+        assert manager.sampler_args()["high_reward"] == reward_form
+
+
 def test_metric_and_failure_return_per_env() -> None:
     assert default_metric("Drawbridge-v1") == default_metric("BallInCup-v1") == "return"
     assert default_metric("Platforms-v1") == "success"
