@@ -67,9 +67,9 @@ from crash_safe import (
 )
 from run_records import (
     defaults_version_of,
-    is_current,
     learner_label,
     merged_command,
+    on_current_defaults,
     settings_flags,
     settings_label,
 )
@@ -1002,17 +1002,10 @@ def run_record(env_id: str, run: str) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-def run_defaults_version(env_id: str, run: str) -> int:
-    """
-    The algorithms' defaults version a run was made on (:func:`run_records.defaults_version_of`: its record's,
-    else its saved model's).
-
-    :param env_id: the run's env
-    :param run: the run's name with its seed
-    """
+def run_model_zip(env_id: str, run: str) -> pathlib.Path | None:
+    """A run's current saved model (``None`` for a run without a checkpoint folder)."""
     folder = RESULTS / env_id / "checkpoints" / run
-    model_zip = checkpoint_files(folder) / "model.zip" if folder.exists() else None
-    return defaults_version_of(run_record(env_id, run), model_zip)
+    return checkpoint_files(folder) / "model.zip" if folder.exists() else None
 
 
 def split_by_defaults(
@@ -1030,7 +1023,8 @@ def split_by_defaults(
     history: dict[str, dict[int, list[dict[str, float]]]] = {}
     for name, seeds in runs.items():
         for seed, rows in seeds.items():
-            on_current = is_current(run_defaults_version(env_id, f"{name}_seed{seed}"))
+            run = f"{name}_seed{seed}"
+            on_current = on_current_defaults(run_record(env_id, run), run_model_zip(env_id, run))
             (current if on_current else history).setdefault(name, {})[seed] = rows
     return current, history
 
@@ -1062,10 +1056,26 @@ def run_labels(env_id: str, name: str, seeds: Mapping[int, Any], compare_entry: 
     records = {seed: run_record(env_id, f"{name}_seed{seed}") for seed in seeds}
     learners = dict.fromkeys(learner_label(record) for record in records.values())
     settings = dict.fromkeys(
-        settings_label(record, entry_settings_today(record) if compare_entry else None) for record in records.values()
+        settings_label(record, entry_settings_today(record) if compare_entry else None)
+        + (version_note(record, run_model_zip(env_id, f"{name}_seed{seed}")) if compare_entry else "")
+        for seed, record in records.items()
     )
     command = merged_command({seed: record.get("command", "?") for seed, record in records.items()})
     return ", ".join(learners), "; ".join(settings), command
+
+
+def version_note(record: Mapping[str, Any], model_zip: pathlib.Path | None) -> str:
+    """
+    For a run on the current defaults made on an earlier version (its settings fix the changes since), says so.
+
+    :param record: the run's JSON record
+    :param model_zip: its current saved model
+    :return: e.g. `` (made on defaults version 2; its settings fix the changes since)``, else ``""``
+    """
+    version = defaults_version_of(record, model_zip)
+    if version >= DEFAULTS_VERSION:
+        return ""
+    return f" (made on defaults version {version}; its settings fix the changes since)"
 
 
 def table_row(

@@ -6,7 +6,9 @@ name them.
 A record written by ``reproduce.py run`` holds ``defaults_version`` (:data:`sb3_hits.common.DEFAULTS_VERSION` when
 the run started) and ``learner``. Records written before the version was recorded are read as the version their
 hierarchy's saved model carries (HiTS and HAC save it), and SAC+HER's as version 2 if it drew hindsight goals as
-stored copies (the baseline's buffer since version 2), else as version 1.
+stored copies (the baseline's buffer since version 2), else as version 1. A run made on an earlier version counts
+as one on the current defaults where its own settings fix everything the versions since changed (HiTS runs whose
+entry sets the gradient steps and the subgoal budget, for version 3).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import pathlib
 import re
 import shlex
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from sb3_hits.common import DEFAULTS_VERSION
@@ -61,9 +63,55 @@ def defaults_version_of(record: Mapping[str, Any], model_zip: pathlib.Path | Non
     return 1
 
 
-def is_current(version: int) -> bool:
-    """Whether a run made on defaults ``version`` is on the current defaults."""
-    return version >= DEFAULTS_VERSION
+def sets_hits_schedule(algo: str, settings: Mapping[str, Any]) -> bool:
+    """
+    Whether a run's settings fix what defaults version 3 changed: HiTS's gradient steps per env step at each level
+    (1 before, 0.5 since) and its subgoal budget (10 before, none since). HAC and SAC+HER did not change.
+
+    :param algo: the run's algorithm
+    :param settings: the run's recorded settings
+    """
+    if algo != "hits":
+        return True
+    shared = settings.get("learner_kwargs") or {}
+    levels = [settings.get("low_kwargs") or {}, settings.get("high_kwargs") or {}]
+    gradient_steps_set = all("gradient_steps" in level or "gradient_steps" in shared for level in levels)
+    return gradient_steps_set and "subgoal_budget" in settings
+
+
+# Per defaults version, whether a run's own settings fix all that version changed (``(algo, settings) -> bool``);
+# a version missing here changed what no setting fixes.
+FIXED_BY_SETTINGS: dict[int, Callable[[str, Mapping[str, Any]], bool]] = {3: sets_hits_schedule}
+
+
+def is_current(version: int, algo: str = "", settings: Mapping[str, Any] | None = None) -> bool:
+    """
+    Whether a run made on defaults ``version`` runs as a new one on the current defaults would: it was made on
+    them, or its settings fix every change since (:data:`FIXED_BY_SETTINGS`).
+
+    :param version: the run's defaults version (:func:`defaults_version_of`)
+    :param algo: the run's algorithm
+    :param settings: the run's recorded settings (``None``: not recorded, only the version counts)
+    """
+    if version >= DEFAULTS_VERSION:
+        return True
+    if settings is None:
+        return False
+    later = range(version + 1, DEFAULTS_VERSION + 1)
+    return all(
+        later_version in FIXED_BY_SETTINGS and FIXED_BY_SETTINGS[later_version](algo, settings)
+        for later_version in later
+    )
+
+
+def on_current_defaults(record: Mapping[str, Any], model_zip: pathlib.Path | None = None) -> bool:
+    """
+    Whether a run belongs with the runs on the current defaults (:func:`is_current` of its version and settings).
+
+    :param record: the run's JSON record
+    :param model_zip: the run's current saved model (see :func:`defaults_version_of`)
+    """
+    return is_current(defaults_version_of(record, model_zip), str(record.get("algo", "")), record.get("settings"))
 
 
 def learner_label(record: Mapping[str, Any]) -> str:

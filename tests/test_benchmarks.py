@@ -540,3 +540,27 @@ def test_recorded_env_kwargs_are_read_from_the_run_record(
     }
     assert reproduce.recorded_env_kwargs("Platforms-v1", "hits_seed0") == {}
     assert reproduce.recorded_env_kwargs("Platforms-v1", "hits_seed9") == {}
+
+
+def test_a_run_whose_settings_fix_the_later_defaults_changes_stays_with_the_current_runs(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import run_records
+
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    for module in (reproduce, run_records):
+        monkeypatch.setattr(module, "DEFAULTS_VERSION", 3)
+    folder = tmp_path / "MomentumGate-v1"
+    folder.mkdir()
+    # The entry sets the gradient steps and the budget (none), which version 3 changed.
+    settings = reproduce.load_settings("hits", "MomentumGate-v1")
+    record = {"algo": "hits", "env": "MomentumGate-v1", "seed": 0, "steps": 1000, "eval_every": 1000}
+    record |= {"eval_episodes": 1, "learner": "jax", "tag": "v2-jax", "overrides": [], "settings": settings}
+    record |= {"defaults_version": 2, "command": reproduce.command_of(record)}
+    write_run(folder, "hits-v2-jax_seed0", record, [1.0])
+    without_budget = {key: value for key, value in settings.items() if key != "subgoal_budget"}
+    write_run(folder, "hits-old_seed0", {**record, "tag": "old", "settings": without_budget}, [0.0])
+    current, history = reproduce.split_by_defaults("MomentumGate-v1", reproduce.read_runs("MomentumGate-v1"))
+    assert list(current) == ["hits-v2-jax"] and list(history) == ["hits-old"]
+    _, labels, _ = reproduce.run_labels("MomentumGate-v1", "hits-v2-jax", current["hits-v2-jax"])
+    assert labels == "defaults (made on defaults version 2; its settings fix the changes since)"

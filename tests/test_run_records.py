@@ -7,6 +7,8 @@ import pathlib
 import sys
 import zipfile
 
+import pytest
+
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchmarks"))
 
 import run_records
@@ -80,3 +82,25 @@ def test_seeds_commands_merge_where_only_the_seed_differs() -> None:
     commands = {2: command.format(2, 500), 0: command.format(0, 500), 1: command.format(1, 800)}
     assert run_records.merged_command(commands) == f"{command.format('0 2', 500)}; {command.format(1, 800)}"
     assert run_records.merged_command({0: command.format(0, 500)}) == command.format(0, 500)
+
+
+def test_runs_on_an_earlier_version_count_as_current_where_their_settings_fix_the_changes_since(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(run_records, "DEFAULTS_VERSION", 3)
+    paper_entry = {"subgoal_budget": 22, "learner_kwargs": {"gradient_steps": 0.07}}
+    assert run_records.is_current(3, "hits", {}) and run_records.is_current(4, "hac")
+    # Version 3 changed HiTS's gradient steps and budget: an entry that sets both runs as it did on version 2.
+    assert run_records.is_current(2, "hits", paper_entry)
+    assert run_records.is_current(2, "hits", {"subgoal_budget": None, "learner_kwargs": {"gradient_steps": 0.5}})
+    assert run_records.is_current(2, "hits", {"subgoal_budget": 5, "low_kwargs": {"gradient_steps": 1.0},
+                                              "high_kwargs": {"gradient_steps": 0.5}})  # fmt: skip
+    assert not run_records.is_current(2, "hits", {"subgoal_budget": 5, "low_kwargs": {"gradient_steps": 1.0}})
+    assert not run_records.is_current(2, "hits", {"learner_kwargs": {"gradient_steps": 0.07}})
+    assert run_records.is_current(2, "hac", {}) and run_records.is_current(2, "sac", {})
+    # Nothing fixes version 2's changes; a record without settings counts by its version alone.
+    assert not run_records.is_current(1, "hits", paper_entry)
+    assert not run_records.is_current(2, "hits", None)
+    record = {"algo": "hits", "defaults_version": 2, "settings": paper_entry}
+    assert run_records.on_current_defaults(record)
+    assert not run_records.on_current_defaults({**record, "settings": {}})
