@@ -402,7 +402,8 @@ def test_the_table_puts_runs_on_earlier_defaults_in_a_history_section_naming_lea
     old = {**base, "seed": 0, "tag": "wide", "overrides": ["learner_kwargs.tau=0.1"]}
     write_run(folder, "hits-wide_seed0", {**old, "command": reproduce.command_of({**old, "learner": "SAC"})}, [0.5])
     # On the current defaults, but the file's entry has changed since.
-    changed = {**base, "seed": 0, "learner": "FastSAC", "tag": "", "overrides": [], "defaults_version": 2}
+    changed = {**base, "seed": 0, "learner": "FastSAC", "tag": "", "overrides": []}
+    changed["defaults_version"] = reproduce.DEFAULTS_VERSION
     changed |= {"settings": {**settings, "subgoal_budget": 3}, "command": reproduce.command_of(changed)}
     write_run(folder, "hits_seed0", changed, [1.0])
     current, history = reproduce.split_by_defaults("MomentumGate-v1", reproduce.read_runs("MomentumGate-v1"))
