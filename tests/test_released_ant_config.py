@@ -41,6 +41,9 @@ def test_hits_entry_is_the_released_configuration() -> None:
         assert model.low.ent_coef_tensor.item() == pytest.approx(0.002610)
         assert model.high.ent_coef_tensor.item() == pytest.approx(1.1267)
         assert model.low._hierarchy_gradient_steps == model.high._hierarchy_gradient_steps == pytest.approx(0.07)
+        # Released: HER "future" with k = 3 at both levels, testing penalty -(budget).
+        assert model.low.replay_buffer.n_sampled_goal == model.high.replay_buffer.n_sampled_goal == 3
+        assert model.testing_penalty == -22.0
     finally:
         model.env.close()
 
