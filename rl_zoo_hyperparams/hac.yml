@@ -99,7 +99,7 @@ Tennis2D-v1:
     policy_kwargs: {net_arch: [64, 64, 64]}
   level_kwargs:
     - {buffer_size: 20000000, ent_coef: 2.905e-4}
-    - {ent_coef: auto, target_entropy: -10.018}
+    - {ent_coef: auto_0.368, target_entropy: -10.018}
 
 # Tennis2D on the original's Box2D physics (a twin of Tennis2D-v1 to compare the engines).
 Tennis2DBox2D-v1:  # the values of HAC on Tennis2D-v1
@@ -117,7 +117,7 @@ Tennis2DBox2D-v1:  # the values of HAC on Tennis2D-v1
     policy_kwargs: {net_arch: [64, 64, 64]}
   level_kwargs:
     - {buffer_size: 20000000, ent_coef: 2.905e-4}
-    - {ent_coef: auto, target_entropy: -10.018}
+    - {ent_coef: auto_0.368, target_entropy: -10.018}
 
 UR5Reacher-v1:
   n_timesteps: !!float 5e5

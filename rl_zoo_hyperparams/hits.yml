@@ -89,8 +89,8 @@ Tennis2D-v1:
     gradient_steps: 0.07
     learning_starts: 20000  # not tuned
     policy_kwargs: {net_arch: [64, 64, 64]}
-  low_kwargs: {buffer_size: 20000000, ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
-  high_kwargs: {ent_coef: auto, target_entropy: -9.7, gamma: 0.97}
+  low_kwargs: {buffer_size: 20000000, ent_coef: auto_0.368, target_entropy: -3.0, gamma: 0.99}
+  high_kwargs: {ent_coef: auto_0.368, target_entropy: -9.7, gamma: 0.97}
 
 # Tennis2D on the original's Box2D physics (a twin of Tennis2D-v1 to compare the engines).
 Tennis2DBox2D-v1:  # the values of Tennis2D-v1
@@ -105,8 +105,8 @@ Tennis2DBox2D-v1:  # the values of Tennis2D-v1
     gradient_steps: 0.07
     learning_starts: 20000  # not tuned
     policy_kwargs: {net_arch: [64, 64, 64]}
-  low_kwargs: {buffer_size: 20000000, ent_coef: auto, target_entropy: -3.0, gamma: 0.99}
-  high_kwargs: {ent_coef: auto, target_entropy: -9.7, gamma: 0.97}
+  low_kwargs: {buffer_size: 20000000, ent_coef: auto_0.368, target_entropy: -3.0, gamma: 0.99}
+  high_kwargs: {ent_coef: auto_0.368, target_entropy: -9.7, gamma: 0.97}
 
 UR5Reacher-v1:
   n_timesteps: !!float 5e5

@@ -76,7 +76,7 @@ Tennis2D-v1:  # not tuned: SB3's SAC defaults with the HiTS network and schedule
   replay_buffer_kwargs: {n_sampled_goal: 1, goal_selection_strategy: future}  # the released k
   learning_rate: 3.0e-4
   tau: 0.005
-  ent_coef: auto
+  ent_coef: auto_0.368
   batch_size: 1024
   train_freq: 14  # ≈ 0.07 gradient steps per env step
   gradient_steps: 1
@@ -93,7 +93,7 @@ Tennis2DBox2D-v1:  # the values of Tennis2D-v1
   replay_buffer_kwargs: {n_sampled_goal: 1, goal_selection_strategy: future}  # the released k
   learning_rate: 3.0e-4
   tau: 0.005
-  ent_coef: auto
+  ent_coef: auto_0.368
   batch_size: 1024
   train_freq: 14  # ≈ 0.07 gradient steps per env step
   gradient_steps: 1

@@ -41,19 +41,26 @@ def feasible_goals(n: int, seed: int) -> np.ndarray:
     return np.array(goals)
 
 
-def run_episode(model, env, goal: np.ndarray, seed: int) -> tuple[bool, int, int, int]:
-    """Success, timed subgoals due, missed, missed only across the seam (wrapped error below the thresholds)."""
+def run_episode(model, env, goal: np.ndarray, seed: int) -> tuple[bool, int, int, int, float, float]:
+    """
+    Success, timed subgoals due, missed, missed only across the seam (wrapped error below the thresholds), the
+    largest |pan| among the episode's subgoals and the smallest wrapped pan error the arm reached.
+    """
     from sb3_hits_envs.mujoco.mujoco_env import wrap_angle
 
     spec = model.subgoal_spec
     observation, _ = env.reset(seed=seed, options={"goal": goal})
     state, due, missed, seam_only, success = None, 0, 0, 0, False
+    largest_pan, closest_pan = 0.0, np.inf
     while True:
         action, state = model.predict(observation, state=state, deterministic=True)
+        largest_pan = max(largest_pan, abs(float(state[0][0][0])))
         if model.subgoal_budget is not None and state[2][0] > model.subgoal_budget:
-            return success, due, missed, seam_only
+            return success, due, missed, seam_only, largest_pan, closest_pan
         observation, reward, terminated, truncated, info = env.step(action)
         success |= bool(info.get("is_success", reward == 0))
+        pan_error = abs(float(wrap_angle(observation["achieved_goal"][0] - goal[0])))
+        closest_pan = min(closest_pan, pan_error)
         if float(state[1][0]) <= 0.0:
             due += 1
             achieved = spec.achieved_subgoal(np.asarray(observation["observation"]))
@@ -64,7 +71,7 @@ def run_episode(model, env, goal: np.ndarray, seed: int) -> tuple[bool, int, int
                 wrapped[:3] = subgoal[:3] + wrap_angle(achieved[:3] - subgoal[:3])
                 seam_only += bool(spec.is_achieved(wrapped, subgoal))
         if terminated or truncated:
-            return success, due, missed, seam_only
+            return success, due, missed, seam_only, largest_pan, closest_pan
 
 
 def main() -> None:
@@ -92,8 +99,9 @@ def main() -> None:
         'angles drawn as the env draws them). "Seam-only misses": timed subgoals that came due and were missed,',
         "although the wrapped angle error is within the thresholds (the arm stopped just across ±π).",
         "",
-        "| |pan| | episodes | success | subgoals due | missed | seam-only misses |",
-        "|---|---|---|---|---|---|",
+        "| |pan| | episodes | success | subgoals due | missed | seam-only misses | largest subgoal |pan| (mean) "
+        "| closest pan error (mean) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for index in range(len(BIN_EDGES) - 1):
         chosen = [row for row, b in zip(rows, bins) if b == index]
@@ -103,7 +111,8 @@ def main() -> None:
         due, missed, seam = (sum(row[k] for row in chosen) for k in (1, 2, 3))
         lines.append(
             f"| {BIN_EDGES[index]:.2f}–{min(BIN_EDGES[index + 1], np.pi):.2f} | {len(chosen)} | {success:.2f} | "
-            f"{due} | {missed} | {seam} |"
+            f"{due} | {missed} | {seam} | {np.mean([row[4] for row in chosen]):.2f} | "
+            f"{np.mean([row[5] for row in chosen]):.2f} |"
         )
     lines += ["", "Produced by:", "", f"    python benchmarks/investigations/ur5_seam.py --run {args.run} "
               f"--episodes {args.episodes} --seed {args.seed}", ""]  # fmt: skip
