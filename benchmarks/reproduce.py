@@ -666,10 +666,10 @@ def start_refill(model: Any) -> dict[int, int]:
     :return: each level's own ``learning_starts`` (empty for SAC+HER)
     """
     refill = {}
-    for index, learner in enumerate(getattr(model, "levels", [])):
-        refill[index] = learner._hierarchy_learning_starts
-        learner._hierarchy_learning_starts = model.num_timesteps + learner._hierarchy_learning_starts
-        learner._hierarchy_uniform_warmup = False
+    for index, level in enumerate(getattr(model, "hierarchy_levels", [])):
+        refill[index] = level.learning_starts
+        level.learning_starts = model.num_timesteps + level.learning_starts
+        level.uniform_warmup = False
     return refill
 
 

@@ -16,6 +16,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.her.goal_selection_strategy import KEY_TO_GOAL_STRATEGY, GoalSelectionStrategy
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
+from sb3_hits.timed_goals import TIME_LEFT_KEY, normalized_time_left, timed_goal_reward
+
 # (next_achieved_goal, desired_goal, actions, segment_steps) -> (rewards, terminals)
 GoalRewardFn = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 # (achieved_subgoal, subgoal) -> achieved?
@@ -27,8 +29,6 @@ GoalFilterFn = Callable[[np.ndarray], np.ndarray]
 _FILTERED_GOAL_DRAWS = 8
 # Mask cells per chunk when drawing exactly among the accepted goals of episodes.
 _ACCEPTED_GOAL_CELLS = 1 << 20
-
-TIME_LEFT_KEY = "time_left"
 
 
 class HindsightSampling(Enum):
@@ -114,11 +114,6 @@ def _env_goal_filter(env: VecEnv | None) -> GoalFilterFn | None:
 def stack_observations(observations: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Per-transition Dict observations stacked into one array per key."""
     return {key: np.stack([observation[key] for observation in observations]) for key in observations[0]}
-
-
-def normalized_time_left(time_left: np.ndarray | float, delta_t_max: float) -> np.ndarray:
-    """The lower level's time feature: ``2 · time_left / Δt_max − 1``."""
-    return np.asarray(2.0 * np.asarray(time_left, dtype=np.float64) / delta_t_max - 1.0, dtype=np.float32)
 
 
 class HierarchicalReplayBuffer(HerReplayBuffer):
@@ -723,9 +718,10 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             next_time_feature = normalized_time_left(time_left - 1.0, self.delta_t_max)[:, None]
             observations[TIME_LEFT_KEY][batch_positions] = time_feature
             next_observations[TIME_LEFT_KEY][batch_positions] = next_time_feature
-            due_now = steps_ahead == 1.0
-            achieved = due_now & self.subgoal_achieved_fn(next_achieved, new_goals)
-            rewards[batch_positions] = achieved.astype(np.float32)
+            new_rewards, due_now = timed_goal_reward(
+                self.subgoal_achieved_fn, next_achieved, new_goals, time_left - 1.0
+            )
+            rewards[batch_positions] = new_rewards
             dones[batch_positions] = due_now.astype(np.float32)
         else:
             goal_reward_fn = self.goal_reward_fn or self._env_goal_reward

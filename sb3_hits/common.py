@@ -9,9 +9,9 @@ import math
 import pathlib
 import time
 import warnings
-from collections import deque
 from collections.abc import Iterable
-from typing import Any, ClassVar, Literal, TypeVar
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal, TypeVar, cast
 
 import gymnasium as gym
 import numpy as np
@@ -38,9 +38,10 @@ from sb3_hits.buffers import (
     hindsight_sampling_from,
 )
 from sb3_hits.fast_sac import FastSAC
+from sb3_hits.levels import Level, Rollout, RolloutStats
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
-from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd
+from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd, subgoals_interrupted
 
 SelfHierarchical = TypeVar("SelfHierarchical", bound="HierarchicalAlgorithm")
 
@@ -49,7 +50,7 @@ RewardForm = Literal["goal", "return"]
 DEPRECATED_REWARD_FORMS = {"released": "goal", "summed": "return"}
 
 
-def reward_form_from(value: str, parameter: str, warn: bool = True) -> str:
+def reward_form_from(value: str, parameter: str, warn: bool = True) -> RewardForm:
     """
     A higher level's reward form, ``"goal"`` or ``"return"``, from its current or earlier name.
 
@@ -61,13 +62,13 @@ def reward_form_from(value: str, parameter: str, warn: bool = True) -> str:
         new = DEPRECATED_REWARD_FORMS[value]
         if warn:
             warnings.warn(f"{parameter}={value!r} is deprecated: use {parameter}={new!r}.", DeprecationWarning, 3)
-        return new
+        return cast(RewardForm, new)
     if value not in ("goal", "return"):
         raise ValueError(
             f"{parameter} must be 'goal' ((0 if the env goal is reached else -1), minus a cost per subgoal) or "
             f"'return' (the env rewards summed over the subgoal, minus a cost), got {value!r}."
         )
-    return value
+    return cast(RewardForm, value)
 
 
 # Keys of a level's kwargs that the hierarchy consumes instead of passing them to the learner.
@@ -299,6 +300,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         # `load` constructs without setting up the model, then restores the saved version (if the model has one).
         self.defaults_version = DEFAULTS_VERSION if _init_setup_model else 1
         self._level_states: list[dict[str, Any]] | None = None
+        self.hierarchy_levels: list[Level] = []
         self._rollout: Any = None
         self._step_locals: dict[str, Any] = {}
         self._episode_end_wrapped = np.zeros(0, dtype=bool)
@@ -401,15 +403,26 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """Per-level defaults of a subclass (e.g. the discount)."""
         return {}
 
-    def _make_learner(
+    def _add_level(
         self,
         level: int,
         observation_space: spaces.Dict,
         action_space: spaces.Box,
         negative_critic: bool,
         buffer_kwargs: dict[str, Any],
-    ) -> OffPolicyAlgorithm:
-        """Build one level's SB3 learner with its hierarchical replay buffer."""
+    ) -> Level:
+        """
+        Build level ``level`` (the next one, lowest first): its SB3 learner with its hierarchical replay buffer,
+        and the hierarchy's settings of it from its kwargs.
+
+        :param level: the level's index
+        :param observation_space: the level's observation space
+        :param action_space: the level's action space (squashed to [-1, 1] above level 0)
+        :param negative_critic: squash its critic to (-∞, 0)
+        :param buffer_kwargs: the level's replay buffer arguments beside those its kwargs give
+        :return: the level, also in :attr:`hierarchy_levels` and as the attribute ``level_<level>`` (its learner)
+        """
+        assert level == len(self.hierarchy_levels), "levels are added lowest first"
         learner_class = self.level_classes[level]
         kwargs, hierarchy = self._split_level_kwargs(level)
         buffer_kwargs = {
@@ -456,11 +469,15 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             ) from error
         except (AssertionError, ValueError) as error:
             raise self._learner_error(error, level, pristine, build) from error
-        learner._hierarchy_gradient_steps = float(hierarchy.get("gradient_steps", 1.0))  # type: ignore[attr-defined]
-        learner._hierarchy_learning_starts = int(hierarchy.get("learning_starts", 0))  # type: ignore[attr-defined]
-        learner._hierarchy_uniform_warmup = bool(hierarchy.get("uniform_warmup", True))  # type: ignore[attr-defined]
-        learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
-        return learner
+        new_level = Level(
+            learner,
+            gradient_steps=float(hierarchy.get("gradient_steps", 1.0)),
+            learning_starts=int(hierarchy.get("learning_starts", 0)),
+            uniform_warmup=bool(hierarchy.get("uniform_warmup", True)),
+        )
+        self.hierarchy_levels.append(new_level)
+        setattr(self, f"level_{level}", learner)  # the learner's saved parameters are named after this attribute
+        return new_level
 
     def _level_owner(self, level: int) -> str:
         """A level as messages name it: ``level 1 (high) of HiTS``."""
@@ -479,8 +496,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     @property
     def levels(self) -> list[OffPolicyAlgorithm]:
-        """The levels' learners, lowest first."""
-        return [getattr(self, f"level_{level}") for level in range(self.n_levels)]
+        """The levels' learners, lowest first (their :class:`~sb3_hits.levels.Level`: :attr:`hierarchy_levels`)."""
+        return [level.learner for level in self.hierarchy_levels]
 
     @property
     def replay_buffer(self) -> list[HierarchicalReplayBuffer] | None:
@@ -489,32 +506,25 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         this attribute: ``CheckpointCallback(save_replay_buffer=True)`` then saves them all with
         :meth:`save_replay_buffer`.
         """
-        if not all(hasattr(self, f"level_{level}") for level in range(self.n_levels)):
+        if len(self.hierarchy_levels) < self.n_levels:
             return None
-        return [learner.replay_buffer for learner in self.levels]  # type: ignore[misc]
+        return [level.replay_buffer for level in self.hierarchy_levels]
 
     def _restore_level_states(self) -> None:
         if self._level_states is None:
             return
-        for learner, state in zip(self.levels, self._level_states):
-            for key, value in state.items():
-                setattr(learner, key, value)
+        for level, state in zip(self.hierarchy_levels, self._level_states):
+            level.restore_state(state)
 
     def _collect_level_states(self) -> None:
-        self._level_states = [
-            {
-                "_n_updates": learner._n_updates,
-                "num_timesteps": learner.num_timesteps,
-                "_gradient_step_credit": learner._gradient_step_credit,  # type: ignore[attr-defined]
-            }
-            for learner in self.levels
-        ]
+        self._level_states = [level.saved_state() for level in self.hierarchy_levels]
 
     # ------------------------------------------------------------------ saving
     def _excluded_save_params(self) -> list[str]:
         return [
             *super()._excluded_save_params(),
             *(f"level_{level}" for level in range(self.n_levels)),
+            "hierarchy_levels",
             "_rollout",
             "_step_locals",
             "_episode_end_wrapped",
@@ -559,17 +569,16 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """
         buffers = load_from_pkl(path, self.verbose)
         checks.check_loaded_buffers(buffers, self, path)
-        for level, learner in enumerate(self.levels):
-            buffer = buffers[f"level_{level}"]
+        for index, level in enumerate(self.hierarchy_levels):
+            buffer = buffers[f"level_{index}"]
             assert isinstance(buffer, HierarchicalReplayBuffer)
             buffer.device = self.device
-            learner.replay_buffer = buffer
+            level.learner.replay_buffer = buffer
         self._attach_buffer_functions()
 
     def _attach_buffer_functions(self) -> None:
         """(Re)attach the reward functions that buffers need for hindsight goals."""
-        top_buffer = self.levels[-1].replay_buffer
-        assert isinstance(top_buffer, HierarchicalReplayBuffer)
+        top_buffer = self.hierarchy_levels[-1].replay_buffer
         top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
         top_buffer.check_sampling_options()
 
@@ -675,15 +684,17 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         :param deterministic: per entry (or for all), whether to take the mean action
         :param explore: training: uniform actions before ``learning_starts`` (unless the level's ``uniform_warmup``
             is off) and for the random-action share
-        :return: scaled actions
+        :return: scaled actions (a level's ``scripted_actions``, if it has them, as they are)
         """
-        learner = self.levels[level]
+        settings = self.hierarchy_levels[level]
+        learner = settings.learner
         n_actions = len(next(iter(observation.values())))
         action_dim = get_action_dim(learner.action_space)
         deterministic_mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (n_actions,))
-        warming_up = self.num_timesteps < learner._hierarchy_learning_starts  # type: ignore[attr-defined]
-        # Models saved before the option have no attribute: they warmed up uniformly.
-        if explore and warming_up and getattr(learner, "_hierarchy_uniform_warmup", True):
+        if settings.scripted_actions is not None:
+            scripted = settings.scripted_actions(observation, deterministic_mask)
+            return np.asarray(scripted, dtype=np.float32).reshape(n_actions, action_dim)
+        if explore and settings.warming_up(self.num_timesteps) and settings.uniform_warmup:
             return self._rng.uniform(-1.0, 1.0, size=(n_actions, action_dim)).astype(np.float32)
         act_numpy = getattr(learner, "act_numpy", None)
         if act_numpy is not None:  # a learner that does not compute with torch (the JAX learner): NumPy in and out
@@ -741,7 +752,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     def _env_actions(self, scaled_actions: np.ndarray) -> np.ndarray:
         """Map level 0's squashed actions onto the env's action space."""
-        return self.level_0.policy.unscale_action(scaled_actions)  # type: ignore[attr-defined]
+        return self.hierarchy_levels[0].learner.policy.unscale_action(scaled_actions)
 
     # ------------------------------------------------------------------ training
     def _setup_model(self) -> None:
@@ -749,6 +760,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             raise ValueError("No subgoal spec: pass `subgoal_spec=` or an env with `subgoal_spec`.")
         self.set_random_seed(self.seed)
         self._rng = np.random.default_rng(self.seed)
+        self.hierarchy_levels = []
         self._build_levels()
         self._restore_level_states()
         self._attach_buffer_functions()
@@ -758,27 +770,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         raise NotImplementedError
 
     def _train_levels(self, env_steps: int) -> None:
-        """
-        Give every level ``gradient_steps · env_steps`` more gradient steps (fractions carried over).
-
-        Steps taken before ``learning_starts`` or while a level has nothing to sample earn no gradient steps, as in
-        the original: banking them would spend a whole episode's worth of updates on a level's first few
-        transitions.
-        """
-        for learner in self.levels:
-            learner._gradient_step_credit += learner._hierarchy_gradient_steps * env_steps  # type: ignore[attr-defined]
-            buffer = learner.replay_buffer
-            assert isinstance(buffer, HierarchicalReplayBuffer)
-            if self.num_timesteps < learner._hierarchy_learning_starts or buffer.n_sampleable == 0:  # type: ignore[attr-defined]
-                learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
-                continue
-            gradient_steps = int(learner._gradient_step_credit)  # type: ignore[attr-defined]
-            if gradient_steps == 0:
-                continue
-            learner._gradient_step_credit -= gradient_steps  # type: ignore[attr-defined]
-            learner._current_progress_remaining = self._current_progress_remaining
-            learner.train(gradient_steps=gradient_steps, batch_size=learner.batch_size)
-            learner.num_timesteps = self.num_timesteps
+        """Every level earns and takes its gradient steps for ``env_steps`` more env steps (:meth:`Level.train`)."""
+        for level in self.hierarchy_levels:
+            level.train(env_steps, self.num_timesteps, self._current_progress_remaining)
 
     def _set_level_loggers(self) -> None:
         for level, learner in enumerate(self.levels):
@@ -845,11 +839,97 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         self._check_episode_end_requests()
         return result
 
-    def _new_rollout(self) -> Any:
+    # ------------------------------------------------------------------ the episode engine
+    def _new_rollout(self) -> Rollout:
         raise NotImplementedError
 
     def _rollout_step(self) -> int:
-        """Advance every env by one step; return the number of episodes that ended."""
+        """
+        Advance every env by one step: the levels act (:meth:`_act`), the env steps, the algorithm records what
+        the step completed (:meth:`_record_step`), and the episodes that are over end (:meth:`_end_episode`).
+
+        :return: the number of episodes that ended
+        """
+        observation = self._last_obs
+        assert isinstance(observation, dict)
+        low_observation, scaled_actions = self._act(observation)
+        actions = self._env_actions(scaled_actions)
+        self._request_budget_episode_ends()
+        new_obs, rewards, dones, infos = self._step_env(actions)
+        assert isinstance(new_obs, dict)
+        step = EnvStep(
+            low_observation, scaled_actions, self._terminal_observations(new_obs, dones, infos), rewards, dones, infos
+        )
+        successes, episode_over = self._record_step(step)
+        for env_index, tally in enumerate(self._rollout.tallies):
+            tally.add_step(float(rewards[env_index]), bool(successes[env_index]))
+        for env_index in map(int, np.flatnonzero(episode_over)):
+            self._end_episode(env_index, new_obs, env_done=bool(dones[env_index]))
+        self._last_obs = new_obs
+        self._record_step_locals(new_obs, actions, rewards, episode_over, infos)
+        return int(episode_over.sum())
+
+    def _act(self, observation: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """
+        The levels act for one env step of every env: the higher ones emit the subgoals that are due.
+
+        :param observation: the env's batched observation
+        :return: level 0's observation and its scaled actions
+        """
+        raise NotImplementedError
+
+    def _request_budget_episode_ends(self) -> None:
+        """Before the env steps: ask the envs whose last budgeted subgoal this step may end to end the episode."""
+
+    def _record_step(self, step: EnvStep) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Record what the env step completed at every level: transitions, segments, the levels' episodes.
+
+        :param step: the env step
+        :return: per env, whether the step counts as a success and whether the episode is over (by the env, the
+            subgoal budget or the goal)
+        """
+        raise NotImplementedError
+
+    def _end_episode(self, env_index: int, new_obs: dict[str, np.ndarray], env_done: bool) -> None:
+        """
+        Env ``env_index``'s episode is over: reset the env if the hierarchy ended it, log the episode and start
+        the next one.
+
+        :param env_index: the env
+        :param new_obs: the VecEnv's observations after the step (the reset observation is written in)
+        :param env_done: the env ended the episode (the VecEnv reset it already)
+        """
+        if not env_done:
+            # The subgoal budget (or HAC's goal) ended the episode: a truncation the higher levels bootstrap through.
+            reset_obs = self._reset_env(env_index)
+            for key in new_obs:
+                new_obs[key][env_index] = reset_obs[key]
+        tally = self._rollout.tallies[env_index]
+        self._end_episode_stats(tally.episode_return, tally.episode_length, tally.episode_success)
+        self._rollout.restart(env_index)
+
+    def budget_used(self, subgoals: int | np.ndarray) -> np.ndarray:
+        """
+        Whether ``subgoals`` subgoals of the top level (per env) use up the subgoal budget (never without one).
+
+        :param subgoals: the top level's subgoals (actions) so far
+        """
+        budget = getattr(self, "subgoal_budget", None)
+        return np.asarray(subgoals) >= (np.inf if budget is None else budget)
+
+    def budget_exhausted(self, state: tuple[np.ndarray, ...]) -> np.ndarray:
+        """
+        Per env of a state that :meth:`predict` returned, whether the subgoal budget was used up before the step
+        about to be taken, so that training would have ended the episode (see
+        :func:`sb3_hits.evaluation.evaluate_hierarchy`).
+
+        :param state: the state :meth:`predict` returned
+        """
+        return self.budget_used(self._completed_subgoals(state))
+
+    def _completed_subgoals(self, state: tuple[np.ndarray, ...]) -> np.ndarray:
+        """Per env of :meth:`predict`'s state, the top level's subgoals completed before the step about to be taken."""
         raise NotImplementedError
 
     def _record_step_locals(
@@ -1008,19 +1088,32 @@ def with_episode_end(env: GymEnv) -> GymEnv:
     return HierarchyEpisodeEnd(env)
 
 
-class RolloutStats:
-    """Windows of per-segment statistics for the hierarchy's logs."""
+@dataclass
+class EnvStep:
+    """One env step of every env of a rollout, as the episode engine hands it to the algorithm."""
 
-    def __init__(self, window: int) -> None:
-        self.subgoal_achieved: deque[float] = deque(maxlen=window)
-        self.delta_t: deque[float] = deque(maxlen=window)
-        self.testing_missed: deque[float] = deque(maxlen=window)
+    low_observation: dict[str, np.ndarray]  # level 0's observation before the step
+    scaled_actions: np.ndarray  # level 0's actions in [-1, 1]
+    next_obs: dict[str, np.ndarray]  # the env's observations after the step (terminal ones before resets)
+    rewards: np.ndarray
+    dones: np.ndarray
+    infos: list[dict[str, Any]]
 
-    def record(self, logger: Logger, prefix: str = "hierarchy/") -> None:
-        for name, values in (
-            ("subgoal_achievement_rate", self.subgoal_achieved),
-            ("mean_delta_t", self.delta_t),
-            ("testing_penalty_rate", self.testing_missed),
-        ):
-            if values:
-                logger.record(prefix + name, float(np.mean(values)))
+    @property
+    def truncated(self) -> np.ndarray:
+        """Per env, whether its episode was truncated at this step (a time limit or the hierarchy's request)."""
+        return np.array([info.get("TimeLimit.truncated", False) for info in self.infos], dtype=bool)
+
+    @property
+    def terminated(self) -> np.ndarray:
+        """Per env, whether its episode terminated at this step (no bootstrap)."""
+        return self.dones & ~self.truncated
+
+    @property
+    def interrupted(self) -> np.ndarray:
+        """Per env, whether the env ended the current subgoal at an event (``info["interrupt_subgoal"]``)."""
+        return subgoals_interrupted(self.infos)
+
+    def next_observation_of(self, env_index: int) -> dict[str, np.ndarray]:
+        """The env's observation after the step, of one env."""
+        return {key: value[env_index] for key, value in self.next_obs.items()}

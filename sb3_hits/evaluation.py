@@ -13,18 +13,10 @@ from sb3_hits.common import HierarchicalAlgorithm
 
 def beyond_budget(model: HierarchicalAlgorithm, state: tuple[np.ndarray, ...]) -> bool:
     """
-    Whether ``predict`` has just gone past the subgoal budget, so that training would have ended the episode
-    before this step: HiTS emitted timed subgoal number budget + 1 (``state[2]``), or HAC's top level completed
-    its last budgeted action (``state[1][:, -1]``).
+    Whether ``predict`` (of one env) has just gone past the subgoal budget, so that training would have ended the
+    episode before this step (:meth:`~sb3_hits.common.HierarchicalAlgorithm.budget_exhausted`).
     """
-    budget = getattr(model, "subgoal_budget", None)
-    if budget is None:
-        return False
-    from sb3_hits.hits import HiTS
-
-    if isinstance(model, HiTS):
-        return bool(state[2][0] > budget)
-    return bool(state[1][0, -1] >= budget)
+    return bool(model.budget_exhausted(state)[0])
 
 
 def evaluate_hierarchy(

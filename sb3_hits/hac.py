@@ -6,7 +6,7 @@ import math
 import pickle
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,24 +16,17 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_hits.buffers import HierarchicalReplayBuffer, stack_observations
-from sb3_hits.common import HierarchicalAlgorithm, RewardForm, RolloutStats, reward_form_from
+from sb3_hits.common import EnvStep, HierarchicalAlgorithm, RewardForm, reward_form_from
+from sb3_hits.levels import LevelEpisode, LevelTransition, Rollout
 from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits.wrappers import EpisodeEndRule, subgoals_interrupted
+from sb3_hits.wrappers import EpisodeEndRule
 
 
-@dataclass
-class _LevelEpisode:
-    """Transitions of one level while it pursues one goal (its HER episode)."""
-
-    transitions: list[tuple[Any, ...]] = field(default_factory=list)
-    penalties: list[tuple[Any, ...]] = field(default_factory=list)
-
-
-class _HACRollout:
+class _HACRollout(Rollout):
     """Per-env state of an N-level HAC rollout."""
 
     def __init__(self, n_envs: int, n_levels: int, subgoal_dim: int, window: int) -> None:
+        super().__init__(n_envs, window)
         # goals[:, i] is the subgoal level i (< top) pursues, emitted by level i + 1.
         self.goals = np.zeros((n_envs, n_levels - 1, subgoal_dim), dtype=np.float32)
         self.counts = np.zeros((n_envs, n_levels), dtype=np.int64)  # actions of level i under its current goal
@@ -42,13 +35,15 @@ class _HACRollout:
         # Per env and level >= 1: the observation and action at which its current action started.
         self.start_obs: list[list[dict[str, np.ndarray] | None]] = [[None] * n_levels for _ in range(n_envs)]
         self.actions = np.zeros((n_envs, n_levels, subgoal_dim), dtype=np.float32)
-        self.episodes = [[_LevelEpisode() for _ in range(n_levels)] for _ in range(n_envs)]
-        self.episode_return = np.zeros(n_envs)
-        self.episode_length = np.zeros(n_envs, dtype=np.int64)
-        self.episode_success = np.zeros(n_envs, dtype=bool)
+        self.episodes = [[LevelEpisode() for _ in range(n_levels)] for _ in range(n_envs)]
         # Env reward summed since the top level's current action began (the "return" top-level reward).
         self.top_env_reward = np.zeros(n_envs)
-        self.stats = RolloutStats(window)
+
+    def restart(self, env_index: int) -> None:
+        super().restart(env_index)
+        self.needs_goal[env_index] = True
+        self.counts[env_index] = 0
+        self.testing[env_index] = False
 
 
 class HAC(HierarchicalAlgorithm):
@@ -230,10 +225,7 @@ class HAC(HierarchicalAlgorithm):
                 action_space = spaces.Box(-1.0, 1.0, shape=(self.subgoal_spec.subgoal_dim,), dtype=np.float32)
             # Hindsight goals from strictly later transitions (the transition's own next state is its achieved goal).
             buffer_kwargs = {"future_offset": 1 if self.defaults_version >= 2 else 0}
-            learner = self._make_learner(
-                level, observation_space, action_space, self._squashes_critic(level), buffer_kwargs
-            )
-            setattr(self, f"level_{level}", learner)
+            self._add_level(level, observation_space, action_space, self._squashes_critic(level), buffer_kwargs)
 
     def _level_observation_space(self, level: int) -> spaces.Dict:
         assert isinstance(self.observation_space, spaces.Dict) and self.subgoal_spec is not None
@@ -253,14 +245,11 @@ class HAC(HierarchicalAlgorithm):
 
     def _attach_buffer_functions(self) -> None:
         super()._attach_buffer_functions()
-        for level, learner in enumerate(self.levels):
-            buffer = learner.replay_buffer
-            assert isinstance(buffer, HierarchicalReplayBuffer)
-            buffer.goal_reward_fn = self._top_reward if level == self.n_levels - 1 else self._subgoal_reward
+        for index, level in enumerate(self.hierarchy_levels):
+            is_top = index == self.n_levels - 1
+            level.replay_buffer.goal_reward_fn = self._top_reward if is_top else self._subgoal_reward
         if self.top_reward == "return":
-            top_buffer = self.levels[-1].replay_buffer
-            assert isinstance(top_buffer, HierarchicalReplayBuffer)
-            top_buffer.her_ratio = 0.0  # no env goal to relabel
+            self.hierarchy_levels[-1].replay_buffer.her_ratio = 0.0  # no env goal to relabel
 
     def _subgoal_reward(
         self, achieved: np.ndarray, goal: np.ndarray, actions: np.ndarray, steps: np.ndarray
@@ -328,13 +317,18 @@ class HAC(HierarchicalAlgorithm):
         return _HACRollout(self.env.num_envs, self.n_levels, self.subgoal_spec.subgoal_dim, self._stats_window_size)
 
     def _emit_subgoals(
-        self, observation: dict[str, np.ndarray], explore: bool, rollout: Any, deterministic: bool = False
+        self,
+        observation: dict[str, np.ndarray],
+        explore: bool,
+        rollout: _HACRollout | _PredictState,
+        deterministic: bool = False,
     ) -> None:
         """
         Top-down, every level whose lower level needs a goal emits one.
 
         :param observation: the env's batched observation
-        :param explore: training (random actions, subgoal testing) or evaluation
+        :param explore: training (random actions, subgoal testing; ``rollout`` is the training rollout) or
+            evaluation (``rollout`` is the state carried by ``predict``)
         :param rollout: the training rollout or the state carried by ``predict``
         :param deterministic: in evaluation, mean actions
         """
@@ -351,9 +345,10 @@ class HAC(HierarchicalAlgorithm):
             rollout.goals[env_indices, level - 1] = self.subgoal_spec.unscale(scaled)
             rollout.needs_goal[env_indices, level - 1] = False
             rollout.counts[env_indices, level - 1] = 0
-            if isinstance(rollout, _HACRollout):
+            if explore:
                 tested = self._rng.uniform(size=len(env_indices)) < self.testing_fraction
                 # A subgoal emitted while a subgoal above it is tested is tested too (nested testing).
+                assert isinstance(rollout, _HACRollout)
                 rollout.testing[env_indices, level - 1] = tested | under_test
                 rollout.actions[env_indices, level] = scaled
                 if level == self.n_levels - 1:
@@ -363,79 +358,53 @@ class HAC(HierarchicalAlgorithm):
                     rollout.start_obs[env_index][level] = {key: value[row].copy() for key, value in level_obs.items()}
 
     @staticmethod
-    def _testing_mask(rollout: Any, env_indices: np.ndarray, level: int) -> np.ndarray:
+    def _testing_mask(rollout: _HACRollout | _PredictState, env_indices: np.ndarray, level: int) -> np.ndarray:
         """Per env, whether any subgoal above ``level`` (including its own goal) is being tested."""
-        if not isinstance(rollout, _HACRollout) or level >= rollout.testing.shape[1]:
+        if level >= rollout.testing.shape[1]:
             return np.zeros(len(env_indices), dtype=bool)
         return np.asarray(rollout.testing[env_indices, level:].any(axis=1))
 
     def _end_last_top_actions_at_interrupt(self, rollout: _HACRollout, env_indices: np.ndarray) -> None:
         """Where the top level's last budgeted action starts, an interruption by the env ends the episode."""
-        if self.subgoal_budget is None:
-            return
         top = self.n_levels - 1
-        for env_index in env_indices[rollout.counts[env_indices, top] + 1 >= self.subgoal_budget]:
+        for env_index in env_indices[self.budget_used(rollout.counts[env_indices, top] + 1)]:
             self._end_episode_at_interrupt(int(env_index))
 
-    def _rollout_step(self) -> int:
-        assert self.env is not None and self.subgoal_spec is not None
+    def _act(self, observation: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
         rollout: _HACRollout = self._rollout
-        observation = self._last_obs
-        assert isinstance(observation, dict)
         self._emit_subgoals(observation, explore=True, rollout=rollout)
-        all_envs = np.arange(self.env.num_envs)
         low_obs = self.level_observation(0, observation, rollout.goals[:, 0])
-        deterministic = self._testing_mask(rollout, all_envs, 0) & self.deterministic_testing
-        scaled = self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
-        actions = self._env_actions(scaled)
-        self._request_budget_episode_ends(rollout)
-        new_obs, rewards, dones, infos = self._step_env(actions)
-        episode_ends = dones.copy()
-        assert isinstance(new_obs, dict)
-        next_obs = self._terminal_observations(new_obs, dones, infos)
-        next_low_obs = self.level_observation(0, next_obs, rollout.goals[:, 0])
-        achieved = self._goals_achieved(next_obs, rollout.goals)
-        # The env may end the top level's current action at an event (Tennis2D: the ball's second bounce).
-        interrupted = subgoals_interrupted(infos)
-        rollout.episode_return += rewards
-        rollout.top_env_reward += rewards
-        rollout.episode_length += 1
-        rollout.episode_success |= achieved[:, -1]
+        deterministic = self._testing_mask(rollout, np.arange(len(rollout.goals)), 0) & self.deterministic_testing
+        return low_obs, self._level_actions(0, low_obs, deterministic=deterministic, explore=True)
 
-        episodes_ended = 0
-        for env_index in map(int, all_envs):
-            single_next = {key: value[env_index] for key, value in next_obs.items()}
-            transition = (
-                {key: value[env_index] for key, value in low_obs.items()},
+    def _record_step(self, step: EnvStep) -> tuple[np.ndarray, np.ndarray]:
+        rollout: _HACRollout = self._rollout
+        next_low_obs = self.level_observation(0, step.next_obs, rollout.goals[:, 0])
+        achieved = self._goals_achieved(step.next_obs, rollout.goals)
+        # The env may end the top level's current action at an event (Tennis2D: the ball's second bounce).
+        interrupted = step.interrupted
+        rollout.top_env_reward += step.rewards
+        episode_over = np.zeros(len(step.dones), dtype=bool)
+        for env_index in range(len(step.dones)):
+            transition = LevelTransition(
+                {key: value[env_index] for key, value in step.low_observation.items()},
                 {key: value[env_index] for key, value in next_low_obs.items()},
-                scaled[env_index],
+                step.scaled_actions[env_index],
                 0.0 if achieved[env_index, 0] else -1.0,
                 bool(achieved[env_index, 0]),
             )
-            episode_over = self._complete_actions(
-                env_index, transition, single_next, achieved[env_index], bool(dones[env_index]), interrupted[env_index]
+            episode_over[env_index] = self._complete_actions(
+                env_index,
+                transition,
+                step.next_observation_of(env_index),
+                achieved[env_index],
+                bool(step.dones[env_index]),
+                interrupted[env_index],
             )
-            if episode_over:
-                if not dones[env_index]:
-                    reset_obs = self._reset_env(env_index)
-                    for key in new_obs:
-                        new_obs[key][env_index] = reset_obs[key]
-                self._end_episode_stats(
-                    float(rollout.episode_return[env_index]),
-                    int(rollout.episode_length[env_index]),
-                    bool(rollout.episode_success[env_index]),
-                )
-                rollout.episode_return[env_index] = 0.0
-                rollout.episode_length[env_index] = 0
-                rollout.episode_success[env_index] = False
-                rollout.needs_goal[env_index] = True
-                rollout.counts[env_index] = 0
-                rollout.testing[env_index] = False
-                episode_ends[env_index] = True
-                episodes_ended += 1
-        self._last_obs = new_obs  # type: ignore[assignment]
-        self._record_step_locals(new_obs, actions, rewards, episode_ends, infos)
-        return episodes_ended
+        return achieved[:, -1], episode_over
+
+    def _completed_subgoals(self, state: tuple[np.ndarray, ...]) -> np.ndarray:
+        return np.asarray(state[1])[:, -1]  # the top level's completed actions
 
     def _ends_episodes_at_env_goal(self) -> bool:
         return self.top_reward == "goal"
@@ -456,17 +425,16 @@ class HAC(HierarchicalAlgorithm):
                 stacklevel=3,
             )
 
-    def _request_budget_episode_ends(self, rollout: _HACRollout) -> None:
+    def _request_budget_episode_ends(self) -> None:
         """
         Where the top level's last budgeted action is under way, ask the env to end the episode at this step if
         the step completes it (see :class:`EpisodeEndRule`). Episodes ended by the env goal need no request: the
         wrapper was told at the start of ``learn``.
         """
-        if self.subgoal_budget is None:
-            return
+        rollout: _HACRollout = self._rollout
         top = self.n_levels - 1
         env_goal = self._ends_episodes_at_env_goal()
-        for env_index in map(int, np.flatnonzero(rollout.counts[:, top] + 1 >= self.subgoal_budget)):
+        for env_index in map(int, np.flatnonzero(self.budget_used(rollout.counts[:, top] + 1))):
             counts = rollout.counts[env_index]
             exhausted = tuple(bool(counts[level] + 1 >= self._horizon(level)) for level in range(self.n_levels))
             rule = EpisodeEndRule(self.subgoal_spec, rollout.goals[env_index].copy(), exhausted, env_goal)
@@ -475,7 +443,7 @@ class HAC(HierarchicalAlgorithm):
     def _complete_actions(
         self,
         env_index: int,
-        low_transition: tuple[Any, ...],
+        low_transition: LevelTransition,
         next_obs: dict[str, np.ndarray],
         achieved: np.ndarray,
         env_done: bool,
@@ -501,8 +469,8 @@ class HAC(HierarchicalAlgorithm):
         finished = self._level_finished(env_index, 0, achieved, env_done, interrupted)
         while finished:
             # Level `level` is done with its goal: store its HER episode.
-            self._store_level_episode(level, episodes[level], terminal=bool(achieved[level]))
-            episodes[level] = _LevelEpisode()
+            self.hierarchy_levels[level].store_episode(episodes[level])
+            episodes[level] = LevelEpisode()
             if level == self.n_levels - 1:
                 return True
             rollout.needs_goal[env_index, level] = True
@@ -542,18 +510,15 @@ class HAC(HierarchicalAlgorithm):
         if parent == self.n_levels - 1 and self.top_reward == "return":
             reward = float(rollout.top_env_reward[env_index]) - self.subgoal_cost
         episode = rollout.episodes[env_index][parent]
-        episode.transitions.append((start_obs, next_parent_obs, action, reward, bool(achieved[parent])))
-        stats = rollout.stats
-        stats.subgoal_achieved.append(float(subgoal_reached))
+        transition = LevelTransition(start_obs, next_parent_obs, action, reward, bool(achieved[parent]))
+        episode.transitions.append(transition)
+        rollout.stats.subgoal_achieved.append(float(subgoal_reached))
         # Only a tested subgoal whose level used all its actions without reaching it is penalized: a child cut
         # short (a goal above reached, the env's episode over, an interruption) says nothing about the child.
         missed = not achieved[child:].any() and rollout.counts[env_index, child] >= self._horizon(child)
         if rollout.testing[env_index, child] and (missed or subgoal_reached):
-            stats.testing_missed.append(float(missed))
-            if missed:
-                episode.penalties.append(
-                    (start_obs, next_parent_obs, original_action, self._testing_penalty(parent), bool(achieved[parent]))
-                )
+            penalty = transition._replace(action=original_action, reward=self._testing_penalty(parent))
+            rollout.stats.record_test(episode, bool(missed), penalty)
         rollout.testing[env_index, child] = False
 
     def _testing_penalty(self, level: int) -> float:
@@ -564,30 +529,6 @@ class HAC(HierarchicalAlgorithm):
             return -float(self._horizon(level - 1))  # earlier versions: the child's horizon
         horizon = self._horizon(level)
         return -float(horizon) if math.isfinite(horizon) else -10.0
-
-    def _store_level_episode(self, level: int, episode: _LevelEpisode, terminal: bool) -> None:
-        buffer = self.levels[level].replay_buffer
-        assert isinstance(buffer, HierarchicalReplayBuffer)
-        groups = [(episode.transitions, True)] + [([penalty], False) for penalty in episode.penalties]
-        for transitions, hindsight in groups:
-            if not transitions:
-                continue
-            observations, next_observations, actions, rewards, terminals = zip(*transitions)
-            length = len(transitions)
-            dones = np.asarray(terminals, dtype=bool)
-            timeouts = np.zeros(length, dtype=bool)
-            if not dones[-1]:
-                dones[-1] = True  # the end of the level's episode without reaching its goal: bootstrap
-                timeouts[-1] = True
-            buffer.add_episode(
-                observations=stack_observations(observations),
-                next_observations=stack_observations(next_observations),
-                actions=np.stack(actions),
-                rewards=np.asarray(rewards, dtype=np.float32),
-                dones=dones,
-                timeouts=timeouts,
-                hindsight=np.full(length, hindsight),
-            )
 
     # ------------------------------------------------------------------ acting (evaluation)
     def predict(
@@ -628,7 +569,7 @@ class HAC(HierarchicalAlgorithm):
             )
             counts[done_here, level + 1] += 1
             needs_goal[done_here, : level + 1] = True
-        view = _PredictState(goals, counts, needs_goal)
+        view = _PredictState(goals, counts, needs_goal, np.zeros(needs_goal.shape, dtype=bool))
         self._emit_subgoals(batch, explore=False, rollout=view, deterministic=deterministic)
         low_obs = self.level_observation(0, batch, goals[:, 0])
         actions = self._env_actions(self._level_actions(0, low_obs, deterministic=deterministic, explore=False))
@@ -645,6 +586,7 @@ class _PredictState:
     goals: np.ndarray
     counts: np.ndarray
     needs_goal: np.ndarray
+    testing: np.ndarray  # never tested in evaluation
 
 
 def with_time_dimension(spec: SubgoalSpec, max_episode_steps: int) -> SubgoalSpec:

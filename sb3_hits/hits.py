@@ -12,15 +12,15 @@ from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, stack_observations
-from sb3_hits.common import HierarchicalAlgorithm, RewardForm, RolloutStats, reward_form_from
+from sb3_hits.common import EnvStep, HierarchicalAlgorithm, RewardForm, reward_form_from
+from sb3_hits.levels import LevelEpisode, LevelTransition, Rollout
 from sb3_hits.subgoals import SubgoalSpec
-from sb3_hits.wrappers import subgoals_interrupted, timed_goal_observation, timed_goal_observation_space
+from sb3_hits.timed_goals import TIME_LEFT_KEY, timed_goal_observation, timed_goal_observation_space, timed_goal_reward
 
 
 @dataclass
 class _Segment:
-    """One env's current timed subgoal and the transitions collected while pursuing it."""
+    """One env's current timed subgoal and the lower level's transitions while pursuing it."""
 
     high_observation: dict[str, np.ndarray] = field(default_factory=dict)
     high_action: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.float32))
@@ -28,31 +28,32 @@ class _Segment:
     testing: bool = False
     steps: int = 0
     env_reward: float = 0.0
-    low_transitions: list[tuple[Any, ...]] = field(default_factory=list)
+    low_episode: LevelEpisode = field(default_factory=LevelEpisode)
 
 
 @dataclass
 class _EnvState:
-    """Everything the hierarchy tracks for one env of the VecEnv."""
+    """What HiTS tracks for one env of the VecEnv within an episode."""
 
     segment: _Segment = field(default_factory=_Segment)
     subgoals_used: int = 0
-    episode_return: float = 0.0
-    episode_length: int = 0
-    episode_success: bool = False
-    high_transitions: list[tuple[Any, ...]] = field(default_factory=list)
-    penalty_transitions: list[tuple[Any, ...]] = field(default_factory=list)
+    high_episode: LevelEpisode = field(default_factory=LevelEpisode)
 
 
-class _HiTSRollout:
-    """Per-env state of a HiTS rollout, kept in one place: arrays for the batched parts, one record per env."""
+class _HiTSRollout(Rollout):
+    """Per-env state of a HiTS rollout: arrays for the batched parts, one record per env."""
 
     def __init__(self, n_envs: int, subgoal_dim: int, window: int) -> None:
+        super().__init__(n_envs, window)
         self.subgoal = np.zeros((n_envs, subgoal_dim), dtype=np.float32)
         self.time_left = np.zeros(n_envs, dtype=np.float64)  # <= 0: a new timed subgoal is needed
         self.testing = np.zeros(n_envs, dtype=bool)
         self.envs = [_EnvState() for _ in range(n_envs)]
-        self.stats = RolloutStats(window)
+
+    def restart(self, env_index: int) -> None:
+        super().restart(env_index)
+        self.envs[env_index] = _EnvState()
+        self.time_left[env_index] = 0.0
 
 
 class HiTS(HierarchicalAlgorithm):
@@ -171,7 +172,7 @@ class HiTS(HierarchicalAlgorithm):
         )
         if subgoal_budget is not None and subgoal_budget < 1:
             raise ValueError(f"subgoal_budget must be at least 1 (or None for no budget), got {subgoal_budget}.")
-        high_reward = reward_form_from(high_reward, "high_reward", warn=_init_setup_model)  # type: ignore[assignment]
+        high_reward = reward_form_from(high_reward, "high_reward", warn=_init_setup_model)
         self.subgoal_budget = subgoal_budget
         self.delta_t_min = float(delta_t_min)
         self.delta_t_max = delta_t_max
@@ -223,12 +224,12 @@ class HiTS(HierarchicalAlgorithm):
     @property
     def high(self) -> OffPolicyAlgorithm:
         """The higher level's learner (level 1)."""
-        return self.level_1
+        return self.hierarchy_levels[1].learner
 
     @property
     def low(self) -> OffPolicyAlgorithm:
         """The lower level's learner (level 0)."""
-        return self.level_0
+        return self.hierarchy_levels[0].learner
 
     def _default_level_kwargs(self, level: int) -> dict[str, Any]:
         defaults: dict[str, Any] = {"gamma": 0.99 if level == 0 else 0.97}
@@ -245,7 +246,7 @@ class HiTS(HierarchicalAlgorithm):
 
     def _setup_model(self) -> None:
         # Models saved by earlier versions hold the reward forms' earlier names.
-        self.high_reward = reward_form_from(self.high_reward, "high_reward", warn=False)  # type: ignore[assignment]
+        self.high_reward = reward_form_from(self.high_reward, "high_reward", warn=False)
         # ``HiTS.load(path, high_kwargs=...)`` sets these as attributes: fold them into the levels they override.
         for name, level in (("low_kwargs", 0), ("high_kwargs", 1)):
             overrides = self.__dict__.pop(name, None)
@@ -258,16 +259,15 @@ class HiTS(HierarchicalAlgorithm):
         assert isinstance(self.observation_space, spaces.Dict) and isinstance(self.action_space, spaces.Box)
         spec = self.subgoal_spec
         low_space = timed_goal_observation_space(spec, self.observation_space, self.delta_t_max)
-        low_action_space = self.action_space
-        self.level_0 = self._make_learner(
+        self._add_level(
             0,
             low_space,
-            low_action_space,
+            self.action_space,
             negative_critic=False,
             buffer_kwargs={"timed_goals": True, "delta_t_max": self.delta_t_max, "future_offset": 0},
         )
         high_action_space = spaces.Box(-1.0, 1.0, shape=(spec.subgoal_dim + 1,), dtype=np.float32)
-        self.level_1 = self._make_learner(
+        self._add_level(
             1,
             self.observation_space,
             high_action_space,
@@ -278,10 +278,9 @@ class HiTS(HierarchicalAlgorithm):
     def _attach_buffer_functions(self) -> None:
         super()._attach_buffer_functions()
         assert self.subgoal_spec is not None
-        low_buffer, high_buffer = self.level_0.replay_buffer, self.level_1.replay_buffer
-        assert isinstance(low_buffer, HierarchicalReplayBuffer) and isinstance(high_buffer, HierarchicalReplayBuffer)
-        low_buffer.subgoal_achieved_fn = self.subgoal_spec.is_achieved
-        high_buffer.goal_reward_fn = self.high_level_reward
+        low, high = self.hierarchy_levels
+        low.replay_buffer.subgoal_achieved_fn = self.subgoal_spec.is_achieved
+        high.replay_buffer.goal_reward_fn = self.high_level_reward
 
     # ------------------------------------------------------------------ timed subgoals
     def decode_delta_t(self, scaled_delta_t: np.ndarray) -> np.ndarray:
@@ -358,7 +357,7 @@ class HiTS(HierarchicalAlgorithm):
                 testing=bool(testing[row]),
             )
             state.subgoals_used += 1
-            if self.subgoal_budget is not None and state.subgoals_used == self.subgoal_budget:
+            if self.budget_used(state.subgoals_used):
                 self._end_episode_at_interrupt(int(env_index))
         rollout.subgoal[env_indices] = subgoals
         rollout.time_left[env_indices] = delta_ts
@@ -383,88 +382,69 @@ class HiTS(HierarchicalAlgorithm):
             self._envs_render_subgoals = False
         return result
 
-    def _rollout_step(self) -> int:
-        assert self.env is not None and self.subgoal_spec is not None and self.delta_t_max is not None
+    def _low_observation(
+        self, observation: np.ndarray, subgoal: np.ndarray, time_left: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """The lower level's (batched) observation: what :class:`~sb3_hits.wrappers.TimedGoalWrapper` shows."""
+        assert self.subgoal_spec is not None and self.delta_t_max is not None
+        return timed_goal_observation(self.subgoal_spec, observation, subgoal, time_left, self.delta_t_max)
+
+    def _act(self, observation: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
         rollout: _HiTSRollout = self._rollout
-        spec = self.subgoal_spec
-        observation = self._last_obs
-        assert isinstance(observation, dict)
         needs_subgoal = np.flatnonzero(rollout.time_left <= 0.0)
         if len(needs_subgoal) > 0:
             self._emit_timed_subgoals(needs_subgoal, observation)
-
-        low_observation = timed_goal_observation(
-            spec, observation["observation"], rollout.subgoal, rollout.time_left, self.delta_t_max
-        )
+        low_observation = self._low_observation(observation["observation"], rollout.subgoal, rollout.time_left)
         deterministic = rollout.testing & self.deterministic_testing
-        scaled_actions = self._level_actions(0, low_observation, deterministic=deterministic, explore=True)
-        actions = self._env_actions(scaled_actions)
-        if self.subgoal_budget is not None:
-            # The last subgoal's time runs out at this step: the episode ends, as a truncation the env reports.
-            for last_step_index in map(int, np.flatnonzero(rollout.time_left - 1.0 <= 0.0)):
-                if rollout.envs[last_step_index].subgoals_used >= self.subgoal_budget:
-                    self._request_episode_end(last_step_index)
-        new_obs, rewards, dones, infos = self._step_env(actions)
-        assert isinstance(new_obs, dict)
-        next_obs = self._terminal_observations(new_obs, dones, infos)
-        episode_ends = dones.copy()
+        return low_observation, self._level_actions(0, low_observation, deterministic=deterministic, explore=True)
 
+    def _request_budget_episode_ends(self) -> None:
+        """The last subgoal's time runs out at this step: the episode ends, as a truncation the env reports."""
+        rollout: _HiTSRollout = self._rollout
+        for env_index in map(int, np.flatnonzero(rollout.time_left - 1.0 <= 0.0)):
+            if self.budget_used(rollout.envs[env_index].subgoals_used):
+                self._request_episode_end(env_index)
+
+    def _record_step(self, step: EnvStep) -> tuple[np.ndarray, np.ndarray]:
+        assert self.subgoal_spec is not None
+        rollout: _HiTSRollout = self._rollout
         time_left_next = rollout.time_left - 1.0
-        next_low_observation = timed_goal_observation(
-            spec, next_obs["observation"], rollout.subgoal, time_left_next, self.delta_t_max
+        next_low_observation = self._low_observation(step.next_obs["observation"], rollout.subgoal, time_left_next)
+        low_rewards, time_up = timed_goal_reward(
+            self.subgoal_spec.is_achieved, next_low_observation["achieved_goal"], rollout.subgoal, time_left_next
         )
-        time_up = time_left_next <= 0.0
         # The env may end the current subgoal at an event (Tennis2D: the ball's second bounce).
-        interrupted = subgoals_interrupted(infos) & ~time_up
-        subgoal_achieved = time_up & spec.is_achieved(next_low_observation["achieved_goal"], rollout.subgoal)
-        truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=bool)
-        terminated = dones & ~truncated
+        interrupted = step.interrupted & ~time_up
+        terminated = step.terminated
         rollout.time_left = time_left_next
-
-        episodes_ended = 0
-        for env_index in range(self.env.num_envs):
-            state = rollout.envs[env_index]
+        successes = np.array(
+            [info.get("is_success", reward == 0) for info, reward in zip(step.infos, step.rewards)], dtype=bool
+        )
+        episode_over = np.zeros(len(step.dones), dtype=bool)
+        for env_index, state in enumerate(rollout.envs):
             segment = state.segment
-            segment.low_transitions.append(
-                (
-                    {key: value[env_index] for key, value in low_observation.items()},
+            segment.low_episode.transitions.append(
+                LevelTransition(
+                    {key: value[env_index] for key, value in step.low_observation.items()},
                     {key: value[env_index] for key, value in next_low_observation.items()},
-                    scaled_actions[env_index],
-                    float(subgoal_achieved[env_index]),
+                    step.scaled_actions[env_index],
+                    float(low_rewards[env_index]),
                     bool(time_up[env_index]),
                 )
             )
             segment.steps += 1
-            segment.env_reward += float(rewards[env_index])
-            state.episode_return += float(rewards[env_index])
-            state.episode_length += 1
-            state.episode_success |= bool(infos[env_index].get("is_success", rewards[env_index] == 0))
-            if not (time_up[env_index] or dones[env_index] or interrupted[env_index]):
+            segment.env_reward += float(step.rewards[env_index])
+            if not (time_up[env_index] or step.dones[env_index] or interrupted[env_index]):
                 continue
-            single_next_obs = {key: value[env_index] for key, value in next_obs.items()}
+            achieved = bool(low_rewards[env_index] > 0)
             self._finish_segment(
-                state,
-                single_next_obs,
-                bool(subgoal_achieved[env_index]),
-                bool(time_up[env_index]),
-                bool(terminated[env_index]),
+                state, step.next_observation_of(env_index), achieved, bool(time_up[env_index]), terminated[env_index]
             )
             rollout.time_left[env_index] = 0.0  # the next step starts a new timed subgoal
-            budget_used = self.subgoal_budget is not None and state.subgoals_used >= self.subgoal_budget
-            if dones[env_index] or budget_used:
-                if not dones[env_index]:
-                    # The budget ends the episode: a truncation the higher level bootstraps through.
-                    reset_obs = self._reset_env(env_index)
-                    for key in new_obs:
-                        new_obs[key][env_index] = reset_obs[key]
-                self._finish_episode(state, truncated=not terminated[env_index])
-                rollout.envs[env_index] = _EnvState()
-                rollout.time_left[env_index] = 0.0
-                episode_ends[env_index] = True
-                episodes_ended += 1
-        self._last_obs = new_obs  # type: ignore[assignment]
-        self._record_step_locals(new_obs, actions, rewards, episode_ends, infos)
-        return episodes_ended
+            if step.dones[env_index] or self.budget_used(state.subgoals_used):
+                self.hierarchy_levels[1].store_episode(state.high_episode)
+                episode_over[env_index] = True
+        return successes, episode_over
 
     def _finish_segment(
         self,
@@ -477,7 +457,7 @@ class HiTS(HierarchicalAlgorithm):
         """Store the lower level's segment and the higher level's transition(s) for it."""
         assert self.subgoal_spec is not None
         segment = state.segment
-        self._store_low_segment(segment, cut_short=not time_up)
+        self.hierarchy_levels[0].store_episode(segment.low_episode)  # a segment the env cut short bootstraps
         high_action = segment.high_action.copy()
         if not subgoal_achieved:
             # Hindsight action relabeling: the subgoal the lower level actually reached, at the same time.
@@ -492,8 +472,11 @@ class HiTS(HierarchicalAlgorithm):
             np.array([segment.steps]),
             env_reward_sum=np.array([segment.env_reward]) if self.high_reward == "return" else None,
         )
-        transition = (segment.high_observation, next_obs, high_action, float(reward[0]), terminated, segment.steps)
-        state.high_transitions.append(transition)
+        terminated = bool(terminated)
+        transition = LevelTransition(
+            segment.high_observation, next_obs, high_action, float(reward[0]), terminated, segment.steps
+        )
+        state.high_episode.transitions.append(transition)
         stats = self._rollout.stats
         if time_up:
             stats.subgoal_achieved.append(float(subgoal_achieved))
@@ -501,79 +484,12 @@ class HiTS(HierarchicalAlgorithm):
         # Only a subgoal that came due and was missed is penalized: a segment that the env ended first (its goal
         # reached, its time limit, an interruption) says nothing about the lower level.
         if segment.testing and time_up:
-            stats.testing_missed.append(float(not subgoal_achieved))
-            if not subgoal_achieved:
-                assert self.testing_penalty is not None
-                state.penalty_transitions.append(
-                    (
-                        segment.high_observation,
-                        next_obs,
-                        segment.high_action,
-                        self.testing_penalty,
-                        terminated,
-                        segment.steps,
-                    )
-                )
+            assert self.testing_penalty is not None
+            penalty = transition._replace(action=segment.high_action, reward=self.testing_penalty)
+            stats.record_test(state.high_episode, not subgoal_achieved, penalty)
 
-    def _store_low_segment(self, segment: _Segment, cut_short: bool) -> None:
-        transitions = segment.low_transitions
-        if not transitions:
-            return
-        observations, next_observations, actions, rewards, _ = zip(*transitions)
-        length = len(transitions)
-        dones = np.zeros(length, dtype=bool)
-        dones[-1] = True
-        timeouts = np.zeros(length, dtype=bool)
-        timeouts[-1] = cut_short  # the env ended the segment early: bootstrap
-        buffer = self.level_0.replay_buffer
-        assert isinstance(buffer, HierarchicalReplayBuffer)
-        buffer.add_episode(
-            observations=stack_observations(observations),
-            next_observations=stack_observations(next_observations),
-            actions=np.stack(actions),
-            rewards=np.asarray(rewards, dtype=np.float32),
-            dones=dones,
-            timeouts=timeouts,
-        )
-
-    def _finish_episode(self, state: _EnvState, truncated: bool) -> None:
-        """Store the higher level's episode (then its penalty transitions, never relabeled) and log it."""
-        buffer = self.level_1.replay_buffer
-        assert isinstance(buffer, HierarchicalReplayBuffer)
-        for transitions, hindsight in ((state.high_transitions, True), (state.penalty_transitions, False)):
-            if not transitions:
-                continue
-            if hindsight:
-                self._add_high_episode(buffer, transitions, truncated, hindsight=True)
-            else:
-                for transition in transitions:
-                    self._add_high_episode(buffer, [transition], truncated, hindsight=False)
-        self._end_episode_stats(state.episode_return, state.episode_length, state.episode_success)
-
-    @staticmethod
-    def _add_high_episode(
-        buffer: HierarchicalReplayBuffer, transitions: list[tuple[Any, ...]], truncated: bool, hindsight: bool
-    ) -> None:
-        observations, next_observations, actions, rewards, terminals, steps = zip(*transitions)
-        length = len(transitions)
-        dones = np.asarray(terminals, dtype=bool)
-        timeouts = np.zeros(length, dtype=bool)
-        if hindsight:
-            dones[-1] = True  # the episode's last transition
-            timeouts[-1] = truncated
-        else:
-            timeouts = ~dones  # a penalty transition bootstraps unless its segment reached the env goal
-            dones = np.ones(length, dtype=bool)
-        buffer.add_episode(
-            observations=stack_observations(observations),
-            next_observations=stack_observations(next_observations),
-            actions=np.stack(actions),
-            rewards=np.asarray(rewards, dtype=np.float32),
-            dones=dones,
-            timeouts=timeouts,
-            hindsight=np.full(length, hindsight),
-            segment_steps=np.asarray(steps, dtype=np.float32),
-        )
+    def _completed_subgoals(self, state: tuple[np.ndarray, ...]) -> np.ndarray:
+        return np.asarray(state[2]) - 1  # the timed subgoals emitted, but the current one
 
     # ------------------------------------------------------------------ acting (evaluation)
     def predict(
@@ -587,8 +503,8 @@ class HiTS(HierarchicalAlgorithm):
         Env actions of the hierarchy; ``state`` carries each env's timed subgoal between calls.
 
         ``predict`` cannot end an env's episode, so once the subgoal budget is used up the higher level keeps
-        emitting timed subgoals; ``state[2]`` counts them, and :func:`sb3_hits.evaluation.evaluate_hierarchy`
-        ends episodes at the budget as training does.
+        emitting timed subgoals; ``state[2]`` counts them, :meth:`budget_exhausted` says when the budget is used
+        up, and :func:`sb3_hits.evaluation.evaluate_hierarchy` ends episodes there as training does.
 
         :param observation: the env's Dict observation (one env or a batch from a VecEnv)
         :param state: ``(subgoal, time_left, subgoals_used)`` as returned by the previous call, or ``None``
@@ -617,9 +533,7 @@ class HiTS(HierarchicalAlgorithm):
             )
             subgoal[needs_subgoal], time_left[needs_subgoal] = self.decode_timed_subgoal(high_actions)
             subgoals_used[needs_subgoal] += 1
-        low_observation = timed_goal_observation(
-            self.subgoal_spec, batch["observation"], subgoal, time_left, self.delta_t_max
-        )
+        low_observation = self._low_observation(batch["observation"], subgoal, time_left)
         scaled = self._level_actions(0, low_observation, deterministic=deterministic, explore=False)
         actions = self._env_actions(scaled)
         new_state = (subgoal, time_left - 1.0, subgoals_used)

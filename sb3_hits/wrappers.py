@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any, SupportsFloat
 
@@ -10,8 +9,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_hits.buffers import TIME_LEFT_KEY, normalized_time_left
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
+from sb3_hits.timed_goals import (
+    segment_steps,
+    time_left_of_feature,
+    timed_goal_observation,
+    timed_goal_observation_space,
+    timed_goal_reward,
+)
 from sb3_hits_envs.hierarchy_wrappers import (
     HIERARCHY_TRUNCATED_KEY,
     INTERRUPT_SUBGOAL_KEY,
@@ -24,64 +29,6 @@ from sb3_hits_envs.hierarchy_wrappers import (
 
 # (np_random) -> (subgoal, delta_t)
 TimedSubgoalSampler = Callable[[np.random.Generator], tuple[np.ndarray, float]]
-
-
-def timed_goal_observation_space(spec: SubgoalSpec, observation_space: spaces.Dict, delta_t_max: float) -> spaces.Dict:
-    """
-    The lower level's observation space: ``observation`` (the part the lower level sees), ``desired_goal`` (the
-    subgoal), ``achieved_goal`` (f_G of the state) and ``time_left`` (``2 · Δt_remaining / Δt_max − 1``).
-
-    :param spec: the subgoal spec
-    :param observation_space: the env's goal-based observation space
-    :param delta_t_max: Δt_max
-    :return: the Dict space
-    """
-    flat_space = observation_space["observation"]
-    assert isinstance(flat_space, spaces.Box)
-    sample = spec.low_observation(np.zeros(flat_space.shape, dtype=np.float32))
-    low_bounds = spec.low_observation(flat_space.low.astype(np.float32))
-    high_bounds = spec.low_observation(flat_space.high.astype(np.float32))
-    # f_G may leave the Box bounds (e.g. a ball outside the subgoal area): keep the goal keys unbounded.
-    goal_space = spaces.Box(-np.inf, np.inf, shape=(spec.subgoal_dim,), dtype=np.float32)
-    return spaces.Dict(
-        {
-            "observation": spaces.Box(low_bounds, high_bounds, shape=sample.shape, dtype=np.float32),
-            "achieved_goal": goal_space,
-            "desired_goal": goal_space,
-            TIME_LEFT_KEY: spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32),
-        }
-    )
-
-
-def timed_goal_observation(
-    spec: SubgoalSpec,
-    observation: np.ndarray,
-    subgoal: np.ndarray,
-    time_left: np.ndarray | float,
-    delta_t_max: float,
-) -> dict[str, np.ndarray]:
-    """
-    Build (a batch of) lower-level observations.
-
-    :param spec: the subgoal spec
-    :param observation: ``observation["observation"]`` of the env, shape ``(..., obs_dim)``
-    :param subgoal: shape ``(..., subgoal_dim)``
-    :param time_left: env steps until the subgoal is due, shape ``(...)``
-    :param delta_t_max: Δt_max
-    :return: the lower level's Dict observation
-    """
-    time_feature = normalized_time_left(time_left, delta_t_max)
-    return {
-        "observation": spec.low_observation(observation),
-        "achieved_goal": spec.achieved_subgoal(observation),
-        "desired_goal": np.array(subgoal, dtype=np.float32),
-        TIME_LEFT_KEY: time_feature[..., None],
-    }
-
-
-def segment_steps(delta_t: float) -> int:
-    """Env steps the lower level stays in control for a timed subgoal: ``max(1, ⌈Δt⌉)``."""
-    return max(1, math.ceil(delta_t))
 
 
 class TimedGoalWrapper(gym.Wrapper):
@@ -166,10 +113,12 @@ class TimedGoalWrapper(gym.Wrapper):
         self.time_left -= 1.0
         self._env_episode_over = bool(env_terminated or env_truncated)
         observation = self._observation()
-        time_up = self.time_left <= 0.0
-        reward = float(time_up and self.subgoal_spec.is_achieved(observation["achieved_goal"], self.subgoal))
+        rewards, time_up_flags = timed_goal_reward(
+            self.subgoal_spec.is_achieved, observation["achieved_goal"], self.subgoal, self.time_left
+        )
+        reward, time_up = float(rewards), bool(time_up_flags)
         info = {**info, "env_reward": env_reward, "is_success": bool(reward > 0)}
-        return observation, reward, bool(time_up), bool(self._env_episode_over and not time_up), info
+        return observation, reward, time_up, bool(self._env_episode_over and not time_up), info
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None, time_left: Any = None
@@ -183,11 +132,11 @@ class TimedGoalWrapper(gym.Wrapper):
         :param time_left: normalized ``time_left`` after the step, shape ``(...)`` or ``(..., 1)``; default: due now
         :return: rewards in {0, 1}
         """
-        achieved = self.subgoal_spec.is_achieved(achieved_goal, desired_goal)
         if time_left is None:
-            return achieved.astype(np.float32)
-        steps_left = (np.asarray(time_left, dtype=np.float64).reshape(achieved.shape) + 1.0) * self.delta_t_max / 2.0
-        return (achieved & (steps_left <= 1e-6)).astype(np.float32)
+            return self.subgoal_spec.is_achieved(achieved_goal, desired_goal).astype(np.float32)
+        steps_left = time_left_of_feature(time_left, self.delta_t_max).reshape(np.shape(desired_goal)[:-1])
+        rewards, _ = timed_goal_reward(self.subgoal_spec.is_achieved, achieved_goal, desired_goal, steps_left)
+        return rewards
 
 
 __all__ = [

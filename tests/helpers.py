@@ -11,32 +11,34 @@ from sb3_hits import HiTS
 
 
 def force_actions(model: Any, actions: dict[int, np.ndarray | None], calls: list | None = None) -> None:
-    """Replace the scaled actions of the given levels by constants (others act as usual)."""
-    original = model._level_actions
+    """
+    Script the given levels to take constant scaled actions (through each level's public ``scripted_actions``);
+    the others act as their learners do. With ``calls``, every level is scripted (the unforced ones with zeros)
+    and each call's ``(level, deterministic)`` is recorded.
+    """
+    for index, level in enumerate(model.hierarchy_levels):
+        value = actions.get(index)
+        if value is None and calls is None:
+            continue
+        constant = np.zeros(level.learner.action_space.shape) if value is None else np.asarray(value)
 
-    def forced(level, observation, deterministic, explore):
-        if calls is not None:
-            calls.append((level, np.array(deterministic, dtype=bool).copy()))
-        value = actions.get(level)
-        if value is None:
-            return original(level, observation, deterministic, explore)
-        rows = len(next(iter(observation.values())))
-        return np.tile(np.asarray(value, dtype=np.float32), (rows, 1))
+        def scripted(observation, deterministic, index=index, constant=constant):
+            if calls is not None:
+                calls.append((index, np.array(deterministic, dtype=bool).copy()))
+            rows = len(next(iter(observation.values())))
+            return np.tile(constant.astype(np.float32), (rows, 1))
 
-    model._level_actions = forced
+        level.scripted_actions = scripted
 
 
 def start_rollout(model: Any) -> None:
-    """Prepare a model for calling ``_rollout_step`` directly."""
-    model._setup_learn(total_timesteps=10_000, callback=None)
-    model._rollout = model._new_rollout()
-    model._set_level_loggers()
+    """Start a rollout without stepping (``learn`` of 0 steps): the envs are reset and told the episode rules."""
+    model.learn(0, reset_num_timesteps=False)
 
 
 def step(model: Any, n_steps: int) -> None:
-    for _ in range(n_steps):
-        model._rollout_step()
-        model.num_timesteps += model.env.num_envs
+    """Go on with the rollout for ``n_steps`` env steps of every env (``learn`` without resetting)."""
+    model.learn(n_steps * model.env.num_envs, reset_num_timesteps=False)
 
 
 def make_static_hits(env: Any = None, **kwargs: Any) -> HiTS:

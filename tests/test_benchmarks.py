@@ -284,7 +284,7 @@ def test_a_hierarchy_resumed_without_buffers_refills_them_before_it_trains(
 
         def recording_learn(*learn_args: Any, **learn_kwargs: Any) -> Any:
             levels = model.levels
-            starts = [level._hierarchy_learning_starts for level in levels]
+            starts = [level.learning_starts for level in model.hierarchy_levels]
             before = [level._n_updates for level in levels]
             result = learn(*learn_args, **learn_kwargs)
             changed = [level._n_updates > count for level, count in zip(levels, before)]
@@ -302,8 +302,8 @@ def test_a_hierarchy_resumed_without_buffers_refills_them_before_it_trains(
     assert updates_at_learn[0][2] == [False, False] and updates_at_learn[1][2][0]
     # Loaded again, the levels have the run's own warm-up.
     model = reproduce.load_checkpoint("hits", "MomentumGate-v1", folder, "FastSAC")
-    assert [level._hierarchy_learning_starts for level in model.levels] == [150, 150]
-    assert [level._hierarchy_uniform_warmup for level in model.levels] == [True, True]
+    assert [level.learning_starts for level in model.hierarchy_levels] == [150, 150]
+    assert [level.uniform_warmup for level in model.hierarchy_levels] == [True, True]
     note = reproduce.resume_note_path(folder).read_text()
     refilled = "its trained levels refilled them for 150 steps before training"
     assert note == f"200: resumed without replay buffers (a fresh machine); {refilled}\n"

@@ -282,8 +282,9 @@ def test_no_gradient_steps_are_banked_while_a_level_has_nothing_to_sample():
         learner_kwargs=dict(batch_size=16, gradient_steps=1.0, policy_kwargs=dict(net_arch=[8])),
     )
     # 500 env steps before anything was stored earn nothing (banked, they would all go to the first transitions).
-    model._train_levels(500)
-    assert [level._gradient_step_credit for level in model.levels] == [0.0, 0.0]
+    for level in model.hierarchy_levels:
+        level.train(500, num_timesteps=500, progress_remaining=1.0)
+    assert [level.gradient_step_credit for level in model.hierarchy_levels] == [0.0, 0.0]
     assert [level._n_updates for level in model.levels] == [0, 0]
 
 
@@ -313,7 +314,7 @@ def test_warmup_actions_uniform_or_from_the_untrained_policy(uniform_warmup):
         learner_kwargs=dict(buffer_size=1000, learning_starts=10**9, policy_kwargs=dict(net_arch=[8])),
         low_kwargs=dict(uniform_warmup=uniform_warmup),
     )
-    assert model.low._hierarchy_uniform_warmup is uniform_warmup
+    assert model.hierarchy_levels[0].uniform_warmup is uniform_warmup
     with th.no_grad():
         # A policy that always pushes right: pre-tanh mean 3, σ = e^-12 (a sample is tanh(3) to 1e-5).
         model.low.actor.mu.weight.zero_()
@@ -464,12 +465,12 @@ def test_an_interruption_ends_the_segment_at_that_step():
     assert low.pos == 3 and high.pos == 0  # the high episode is stored when it ends
     np.testing.assert_array_equal(low.dones[:3, 0], [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(low.timeouts[:3, 0], [0.0, 0.0, 1.0])  # cut short: bootstrapped
-    transition = model._rollout.envs[0].high_transitions[0]
+    transition = model._rollout.envs[0].high_episode.transitions[0]
     # Relabeled to the reached x = -0.1, its Δt to the elapsed 3 steps minus U(0, 1): in (2, 3].
     np.testing.assert_allclose(transition[2][0], -0.1, atol=1e-6)
     assert 2.0 <= model.decode_delta_t(transition[2][-1]) <= 3.0
     assert transition[5] == 3
-    assert model._rollout.envs[0].penalty_transitions == []  # an interrupted subgoal is not judged
+    assert model._rollout.envs[0].high_episode.penalties == []  # an interrupted subgoal is not judged
     assert model._rollout.time_left[0] == 0.0 and model._rollout.envs[0].subgoals_used == 1
     step(model, 10)  # the second (last) subgoal runs its 10 steps: the budget ends the episode
     assert model._episode_num == 1 and low.pos == 13

@@ -87,14 +87,14 @@ def test_bad_train_freq(train_freq):
 
 def test_gradient_steps_minus_one_is_one_per_env_step():
     model = HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=2, learner_kwargs=dict(SMALL, gradient_steps=-1))
-    assert [level._hierarchy_gradient_steps for level in model.levels] == [1.0, 1.0]
+    assert [level.gradient_steps for level in model.hierarchy_levels] == [1.0, 1.0]
     model.learn(200)
     assert model.low._n_updates > 0
     for bad in (-2, "many"):
         with pytest.raises(ValueError, match="gradient_steps of level 0 must be"):
             HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=2, low_kwargs=dict(gradient_steps=bad))
     from_config = HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=2, low_kwargs=dict(gradient_steps="-1"))
-    assert from_config.low._hierarchy_gradient_steps == 1.0
+    assert from_config.hierarchy_levels[0].gradient_steps == 1.0
 
 
 @pytest.mark.parametrize("key", ["train_freq", "sde_sample_freq", "use_sde_at_warmup"])

@@ -87,7 +87,7 @@ def test_paper_values_reach_the_levels(tmp_path: pathlib.Path) -> None:
     assert model.low.target_entropy == pytest.approx(-3.0)
     assert model.high.target_entropy == pytest.approx(-9.7)
     assert model.low.batch_size == 1024
-    assert model.low._hierarchy_gradient_steps == pytest.approx(0.07)
+    assert model.hierarchy_levels[0].gradient_steps == pytest.approx(0.07)
     assert model.high.policy.actor.latent_pi[0].out_features == 64
     model, _ = make_manager("hits", "PendulumHAC-v1", tmp_path).setup_experiment()
     assert model.high.gamma == pytest.approx(0.99)

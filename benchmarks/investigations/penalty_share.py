@@ -51,8 +51,8 @@ def batch_shares(env_id: str, run: str, steps: int, n_samples: int, seed: int) -
     path = RESULTS / env_id / "checkpoints" / run / "model.zip"
     model = HiTS.load(path, env=gym.make(env_id), seed=seed)
     model.deterministic_testing = False
-    for learner in model.levels:
-        learner._hierarchy_gradient_steps = 0.0  # act only
+    for level in model.hierarchy_levels:
+        level.gradient_steps = 0.0  # act only
     model.learn(steps, log_interval=0)
     buffer = model.high.replay_buffer
     stored = buffer.n_sampleable
