@@ -489,3 +489,26 @@ def test_an_interruption_of_the_last_subgoal_ends_the_episode_through_the_wrappe
     assert model._episode_num == 1
     assert model._step_locals["infos"][0].get("hierarchy_truncated") is True
     np.testing.assert_array_equal(high_buffer(model).segment_steps[:1, 0], [3])
+
+
+def test_the_lower_level_sees_and_is_rewarded_as_the_timed_goal_wrapper_shows_it():
+    # Subgoal x = -0.1 due after Δt = 2.5: 3 steps at full speed from -0.4 reach it when due (reward 1 then).
+    from sb3_hits import TimedGoalWrapper
+
+    model = make_static_hits()
+    force_actions(model, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    step(model, 3)
+    buffer = model.low.replay_buffer
+    wrapper = TimedGoalWrapper(make_gate_env(gate=False), delta_t_max=10.0)
+    subgoal, delta_t = model.decode_timed_subgoal(np.array([-0.1, DELTA_T_2_5], dtype=np.float32))
+    observation, _ = wrapper.reset(seed=0, options={"subgoal": subgoal, "delta_t": float(delta_t)})
+    for index in range(3):
+        next_observation, reward, terminated, truncated, _ = wrapper.step(np.array(FULL_SPEED, dtype=np.float32))
+        for key, value in observation.items():
+            np.testing.assert_array_equal(buffer.observations[key][index, 0], value, err_msg=key)
+            np.testing.assert_array_equal(buffer.next_observations[key][index, 0], next_observation[key], err_msg=key)
+        assert (buffer.rewards[index, 0], buffer.dones[index, 0]) == (reward, float(terminated))
+        assert not truncated
+        observation = next_observation
+    assert terminated and buffer.pos == 3
+    np.testing.assert_array_equal(buffer.rewards[:3, 0], [0.0, 0.0, 1.0])

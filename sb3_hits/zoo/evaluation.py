@@ -8,6 +8,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import load_env_creator
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
@@ -16,24 +17,40 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from sb3_hits.common import HierarchicalAlgorithm
 from sb3_hits.evaluation import evaluate_hierarchy
 
-# The paper's objective is the return on these envs, the success rate on the others.
-RETURN_OBJECTIVE_ENVS = ("Drawbridge-v1", "BallInCup-v1")
-# Envs whose return is -(steps to the goal): an episode that the subgoal budget ends early fails, and counts -T
-# (else a short failed episode would look better than one that ran to the time limit).
-STEP_COST_ENVS = ("Drawbridge-v1",)
+
+def env_class(env_id: str) -> type | None:
+    """The class a registered env id makes (its declarations are class attributes), ``None`` if it has none."""
+    try:
+        entry_point = gym.spec(env_id).entry_point
+    except gym.error.Error:
+        return None
+    try:
+        creator = load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+    except (ImportError, AttributeError):
+        return None
+    return creator if isinstance(creator, type) else None
 
 
 def default_metric(env_id: str) -> str:
-    """``"return"`` for the envs whose objective is the return, else ``"success"``."""
-    return "return" if env_id in RETURN_OBJECTIVE_ENVS else "success"
+    """
+    ``"return"`` for the envs whose class declares ``objective = "return"`` (Drawbridge, Ball in cup) or
+    ``return_objective``, else ``"success"``.
+    """
+    declared = env_class(env_id)
+    objective = getattr(declared, "objective", None) or (
+        "return" if getattr(declared, "return_objective", False) else "success"
+    )
+    return str(objective)
 
 
 def failure_return(env_id: str) -> float | None:
-    """The return an unsuccessful evaluation episode counts (``-T`` on Drawbridge), ``None`` for its own."""
-    if env_id not in STEP_COST_ENVS:
-        return None
-    max_steps = gym.spec(env_id).max_episode_steps
-    return None if max_steps is None else -float(max_steps)
+    """
+    The return an unsuccessful evaluation episode counts: ``failure_return_per_step`` (the env class's
+    declaration; Drawbridge: −1) times the time limit, ``None`` (its own return) for envs that declare none.
+    """
+    per_step = getattr(env_class(env_id), "failure_return_per_step", None)
+    max_steps = gym.spec(env_id).max_episode_steps if per_step is not None else None
+    return None if max_steps is None else float(per_step) * max_steps
 
 
 def evaluate_model(

@@ -61,6 +61,10 @@ class DrawbridgeEnv(SubgoalRenderMixin, Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    # The paper reports the return here (the steps to the goal), and an evaluation episode that fails counts −1 per
+    # step of the time limit (one that a hierarchy's subgoal budget cut short would otherwise look better).
+    objective = "return"
+    failure_return_per_step = -1.0
 
     def __init__(self, render_mode: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

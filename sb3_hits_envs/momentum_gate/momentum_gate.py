@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+import pathlib
 from typing import Any
 
 import gymnasium as gym
@@ -116,18 +118,45 @@ class MomentumGateEnv(SubgoalRenderMixin, gym.Env):
         return frame
 
 
-# HiTS settings that solve MomentumGate-v1 within ~1e4 steps (seed 0: tests/test_learning.py, examples/quickstart.py).
-HITS_KWARGS: dict[str, Any] = {
-    "subgoal_budget": None,
-    "delta_t_max": 50.0,
-    "learner_kwargs": {
-        "buffer_size": 100_000,
-        "batch_size": 256,
-        "learning_rate": 1e-3,
-        "gradient_steps": 0.5,
-        "policy_kwargs": {"net_arch": [64, 64]},
-    },
-    # SB3's draw at the higher level, the setting these were shown with: on this task the higher level's two draws
-    # are alike over 8 seeds (benchmarks/results/MomentumGate-v1/hindsight_sampling.md: 5 and 4 of 8 reach 0.8).
-    "high_kwargs": {"hindsight_sampling": "transition"},
-}
+# Keys of an rl-zoo entry that are the zoo's, not the algorithm's.
+_ZOO_KEYS = (
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "normalize",
+    "normalize_kwargs",
+    "env_wrapper",
+    "frame_stack",
+    "callback",
+)
+
+
+def hits_kwargs() -> dict[str, Any]:
+    """
+    HiTS settings that solve MomentumGate-v1 within ~1e4 steps (seed 0: tests/test_learning.py,
+    examples/quickstart.py): the env's entry of the package's ``rl_zoo_hyperparams/hits.yml``, their one source,
+    without the rl-zoo keys. Read without importing ``sb3_hits`` (and torch); needs PyYAML.
+    """
+    try:
+        import yaml
+    except ImportError as error:
+        raise ImportError(
+            f"HITS_KWARGS are read from rl_zoo_hyperparams/hits.yml, which needs PyYAML ({error}): pip install pyyaml."
+        ) from error
+    package = importlib.util.find_spec("sb3_hits")
+    folders = [] if package is None else list(package.submodule_search_locations or [])
+    # Installed by a wheel inside the package; at the top of a source checkout.
+    candidates = [pathlib.Path(folder) / "rl_zoo_hyperparams" / "hits.yml" for folder in folders] + [
+        pathlib.Path(folder).parent / "rl_zoo_hyperparams" / "hits.yml" for folder in folders
+    ]
+    path = next((candidate for candidate in candidates if candidate.is_file()), None)
+    if path is None:
+        raise FileNotFoundError(f"HITS_KWARGS need sb3_hits's rl_zoo_hyperparams/hits.yml, not found in {folders}.")
+    entry = yaml.safe_load(path.read_text())["MomentumGate-v1"]
+    return {key: value for key, value in entry.items() if key not in _ZOO_KEYS}
+
+
+def __getattr__(name: str) -> Any:
+    if name == "HITS_KWARGS":
+        return hits_kwargs()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -58,6 +58,8 @@ class BallInCupEnv(mujoco_env.MujocoRenderMixin, gym.Env):
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    # The paper reports the return (the steps with the ball in the cup), as for every `return_objective` env.
+    objective = "return"
 
     def __init__(
         self,
