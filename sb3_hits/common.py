@@ -222,6 +222,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param device: PyTorch device
     :param _init_setup_model: build the levels at construction
 
+    ``model.hierarchy_levels`` holds one :class:`~sb3_hits.levels.Level` per level (its learner, its gradient-step
+    schedule, warm-up and optional scripted actions); ``model.levels`` lists their learners.
+
     Every env step's observations and rewards are checked to be finite (a NaN would turn every parameter NaN);
     ``model.check_finite = False`` skips the check (about 25 µs per env step: a tenth of a step without updates,
     within the noise of a step whose levels train).
@@ -930,6 +933,18 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     def _completed_subgoals(self, state: tuple[np.ndarray, ...]) -> np.ndarray:
         """Per env of :meth:`predict`'s state, the top level's subgoals completed before the step about to be taken."""
+        raise NotImplementedError
+
+    def started_subgoal(
+        self, state: tuple[np.ndarray, ...], previous: tuple[np.ndarray, ...] | None
+    ) -> tuple[np.ndarray, float | None] | None:
+        """
+        The subgoal of the lowest level and its Δt (``None`` without time) if the :meth:`predict` call that
+        returned ``state`` (of one env) handed it a new one, else ``None``: for envs that draw subgoals.
+
+        :param state: the state the call returned
+        :param previous: the state the call was given (``None`` at an episode's start)
+        """
         raise NotImplementedError
 
     def _record_step_locals(

@@ -406,6 +406,12 @@ class HAC(HierarchicalAlgorithm):
     def _completed_subgoals(self, state: tuple[np.ndarray, ...]) -> np.ndarray:
         return np.asarray(state[1])[:, -1]  # the top level's completed actions
 
+    def started_subgoal(
+        self, state: tuple[np.ndarray, ...], previous: tuple[np.ndarray, ...] | None
+    ) -> tuple[np.ndarray, float | None] | None:
+        # Level 0's action count restarts with a new subgoal; predict then counts this action.
+        return (state[0][0, 0], None) if state[1][0, 0] == 1 else None
+
     def _ends_episodes_at_env_goal(self) -> bool:
         return self.top_reward == "goal"
 

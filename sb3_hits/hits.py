@@ -491,6 +491,14 @@ class HiTS(HierarchicalAlgorithm):
     def _completed_subgoals(self, state: tuple[np.ndarray, ...]) -> np.ndarray:
         return np.asarray(state[2]) - 1  # the timed subgoals emitted, but the current one
 
+    def started_subgoal(
+        self, state: tuple[np.ndarray, ...], previous: tuple[np.ndarray, ...] | None
+    ) -> tuple[np.ndarray, float | None] | None:
+        if previous is not None and state[2][0] == previous[2][0]:
+            return None
+        # predict returns the time left after this step: the subgoal is due in that + 1 steps.
+        return state[0][0], float(state[1][0]) + 1.0
+
     # ------------------------------------------------------------------ acting (evaluation)
     def predict(
         self,

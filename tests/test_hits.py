@@ -321,11 +321,12 @@ def test_warmup_actions_uniform_or_from_the_untrained_policy(uniform_warmup):
         model.low.actor.mu.bias.fill_(3.0)
         model.low.actor.log_std.weight.zero_()
         model.low.actor.log_std.bias.fill_(-12.0)
-    space = model.low.observation_space
-    low_observation = {key: np.stack([space[key].sample() for _ in range(64)]) for key in space.spaces}
-    actions = model._level_actions(0, low_observation, deterministic=False, explore=True)
+    step(model, 40)  # before learning_starts: its first segments are stored
+    stored = model.low.replay_buffer.pos
+    assert stored >= 20
+    actions = model.low.replay_buffer.actions[:stored, 0, 0]
     if uniform_warmup:
-        assert actions.min() < 0.0 < actions.max()  # uniform over [-1, 1]: 64 draws all near 0.995 cannot happen
+        assert actions.min() < 0.0 < actions.max()  # uniform over [-1, 1]: 20 draws all near 0.995 cannot happen
     else:
         np.testing.assert_allclose(actions, np.tanh(3.0), atol=1e-4)
 

@@ -14,9 +14,6 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hits.common import HierarchicalAlgorithm
-from sb3_hits.evaluation import beyond_budget
-from sb3_hits.hac import HAC
-from sb3_hits.hits import HiTS
 from sb3_hits.zoo.hyperparams import PROJECT_ALGOS, ZooError
 
 
@@ -71,18 +68,6 @@ def load_model(algo: str, path: str | pathlib.Path, env: gym.Env, device: str = 
     return PROJECT_ALGOS[algo].load(path, env=DummyVecEnv([lambda: env]), device=device)
 
 
-def _new_subgoal(model: BaseAlgorithm, state: tuple[np.ndarray, ...], previous: tuple | None) -> tuple | None:
-    """``(subgoal, delta_t)`` if ``predict`` just handed the lower level a new subgoal, else ``None``."""
-    if isinstance(model, HiTS):
-        emitted = previous is None or state[2][0] != previous[2][0]
-        # predict returns the time left after this step: the subgoal is due in that + 1 steps.
-        return (state[0][0], float(state[1][0]) + 1.0) if emitted else None
-    if isinstance(model, HAC):
-        # HAC resets level 0's action count when it gets a new subgoal; predict then counts this action.
-        return (state[0][0, 0], None) if state[1][0, 0] == 1 else None
-    return None
-
-
 def run_episodes(
     model: BaseAlgorithm,
     env: gym.Env,
@@ -105,7 +90,7 @@ def run_episodes(
     """
     shows_subgoals = callable(getattr(env.unwrapped, "show_subgoal", None))
     subgoal_dim = getattr(getattr(env.unwrapped, "subgoal_spec", None), "subgoal_dim", None)
-    hierarchical = isinstance(model, HierarchicalAlgorithm)
+    hierarchy = model if isinstance(model, HierarchicalAlgorithm) else None
     episodes = []
     for index in range(n_episodes):
         observation, _ = env.reset(seed=None if seed is None else seed + index)
@@ -116,9 +101,9 @@ def run_episodes(
         while True:
             previous = state
             action, state = model.predict(observation, state=state, deterministic=deterministic)
-            if hierarchical and beyond_budget(model, state):  # type: ignore[arg-type]
+            if hierarchy is not None and hierarchy.budget_exhausted(state)[0]:
                 break  # training would have ended the episode before this step
-            shown = _new_subgoal(model, state, previous) if hierarchical else None
+            shown = hierarchy.started_subgoal(state, previous) if hierarchy is not None else None
             if shown is not None:
                 subgoals += 1
                 if shows_subgoals:

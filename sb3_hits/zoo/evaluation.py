@@ -49,7 +49,9 @@ def failure_return(env_id: str) -> float | None:
     declaration; Drawbridge: −1) times the time limit, ``None`` (its own return) for envs that declare none.
     """
     per_step = getattr(env_class(env_id), "failure_return_per_step", None)
-    max_steps = gym.spec(env_id).max_episode_steps if per_step is not None else None
+    if per_step is None:
+        return None
+    max_steps = gym.spec(env_id).max_episode_steps
     return None if max_steps is None else float(per_step) * max_steps
 
 
