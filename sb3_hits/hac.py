@@ -16,7 +16,8 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_hits.common import EnvStep, HierarchicalAlgorithm, RewardForm, reward_form_from
+from sb3_hits.common import HierarchicalAlgorithm, RewardForm, reward_form_from
+from sb3_hits.engine import EnvStep
 from sb3_hits.levels import LevelEpisode, LevelTransition, Rollout
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits.wrappers import EpisodeEndRule

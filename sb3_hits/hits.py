@@ -12,7 +12,8 @@ from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_hits.common import EnvStep, HierarchicalAlgorithm, RewardForm, reward_form_from
+from sb3_hits.common import HierarchicalAlgorithm, RewardForm, reward_form_from
+from sb3_hits.engine import EnvStep
 from sb3_hits.levels import LevelEpisode, LevelTransition, Rollout
 from sb3_hits.subgoals import SubgoalSpec
 from sb3_hits.timed_goals import TIME_LEFT_KEY, timed_goal_observation, timed_goal_observation_space, timed_goal_reward
