@@ -1,4 +1,4 @@
-"""What HiTS and HAC share: levels built from SB3 off-policy learners, their training, logging and saving."""
+"""What HiTS and HAC share: levels built from SB3 off-policy learners, how they act, train and are saved."""
 
 from __future__ import annotations
 

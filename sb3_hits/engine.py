@@ -93,7 +93,14 @@ class EpisodeEngine(BaseAlgorithm):
         for env_index in map(int, np.flatnonzero(episode_over)):
             self._end_episode(env_index, new_obs, env_done=bool(dones[env_index]))
         self._last_obs = new_obs
-        self._record_step_locals(new_obs, actions, rewards, episode_over, infos)
+        # The step's variables under the names SB3's callbacks read from `self.locals` ("dones": episode ends).
+        self._step_locals = {
+            "new_obs": new_obs,
+            "actions": actions,
+            "rewards": rewards,
+            "dones": episode_over,
+            "infos": infos,
+        }
         return int(episode_over.sum())
 
     def _act(self, observation: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -170,31 +177,6 @@ class EpisodeEngine(BaseAlgorithm):
         :param previous: the state the call was given (``None`` at an episode's start)
         """
         raise NotImplementedError
-
-    def _record_step_locals(
-        self,
-        new_obs: dict[str, np.ndarray],
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        episode_ends: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        """
-        Keep the last env step's variables under the names SB3's callbacks read from ``self.locals``.
-
-        :param new_obs: the observations after the step (after resets)
-        :param actions: the env actions taken
-        :param rewards: the env rewards
-        :param episode_ends: per env, whether its episode ended at this step (by the env or the subgoal budget)
-        :param infos: the env infos
-        """
-        self._step_locals = {
-            "new_obs": new_obs,
-            "actions": actions,
-            "rewards": rewards,
-            "dones": episode_ends,
-            "infos": infos,
-        }
 
     def _record_hierarchy_stats(self) -> None:
         """Log the hierarchy's metrics (subgoal achievement rate, mean Δt, testing-penalty rate)."""
