@@ -1,4 +1,4 @@
-"""What HiTS and HAC share: levels built from SB3 off-policy learners, their training, logging and saving."""
+"""What HiTS and HAC share: levels built from SB3 off-policy learners, how they act, train and are saved."""
 
 from __future__ import annotations
 
@@ -7,20 +7,16 @@ import inspect
 import io
 import math
 import pathlib
-import time
 import warnings
-from collections import deque
 from collections.abc import Iterable
-from typing import Any, ClassVar, Literal, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar, cast
 
 import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
@@ -37,10 +33,11 @@ from sb3_hits.buffers import (
     deprecated_sampling_flags,
     hindsight_sampling_from,
 )
+from sb3_hits.engine import EpisodeEngine, with_episode_end
 from sb3_hits.fast_sac import FastSAC
+from sb3_hits.levels import Level
 from sb3_hits.policies import obs_to_tensor, resolve_level_policy
 from sb3_hits.subgoals import SubgoalSpec, check_goal_observation_space
-from sb3_hits.wrappers import EpisodeEndRule, HierarchyEpisodeEnd
 
 SelfHierarchical = TypeVar("SelfHierarchical", bound="HierarchicalAlgorithm")
 
@@ -49,7 +46,7 @@ RewardForm = Literal["goal", "return"]
 DEPRECATED_REWARD_FORMS = {"released": "goal", "summed": "return"}
 
 
-def reward_form_from(value: str, parameter: str, warn: bool = True) -> str:
+def reward_form_from(value: str, parameter: str, warn: bool = True) -> RewardForm:
     """
     A higher level's reward form, ``"goal"`` or ``"return"``, from its current or earlier name.
 
@@ -61,13 +58,13 @@ def reward_form_from(value: str, parameter: str, warn: bool = True) -> str:
         new = DEPRECATED_REWARD_FORMS[value]
         if warn:
             warnings.warn(f"{parameter}={value!r} is deprecated: use {parameter}={new!r}.", DeprecationWarning, 3)
-        return new
+        return cast(RewardForm, new)
     if value not in ("goal", "return"):
         raise ValueError(
             f"{parameter} must be 'goal' ((0 if the env goal is reached else -1), minus a cost per subgoal) or "
             f"'return' (the env rewards summed over the subgoal, minus a cost), got {value!r}."
         )
-    return value
+    return cast(RewardForm, value)
 
 
 # Keys of a level's kwargs that the hierarchy consumes instead of passing them to the learner.
@@ -179,7 +176,7 @@ def episode_length_from_env(env: VecEnv | None) -> int | None:
     return None
 
 
-class HierarchicalAlgorithm(BaseAlgorithm):
+class HierarchicalAlgorithm(EpisodeEngine):
     """
     Base of the hierarchical algorithms: a stack of levels, each an SB3 off-policy learner
     (:class:`~sb3_hits.fast_sac.FastSAC`, SB3's SAC with a leaner update loop, by default) with its own
@@ -221,6 +218,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
     :param seed: seed of all random number generators
     :param device: PyTorch device
     :param _init_setup_model: build the levels at construction
+
+    ``model.hierarchy_levels`` holds one :class:`~sb3_hits.levels.Level` per level (its learner, its gradient-step
+    schedule, warm-up and optional scripted actions); ``model.levels`` lists their learners.
 
     Every env step's observations and rewards are checked to be finite (a NaN would turn every parameter NaN);
     ``model.check_finite = False`` skips the check (about 25 µs per env step: a tenth of a step without updates,
@@ -300,6 +300,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         # `load` constructs without setting up the model, then restores the saved version (if the model has one).
         self.defaults_version = DEFAULTS_VERSION if _init_setup_model else 1
         self._level_states: list[dict[str, Any]] | None = None
+        self.hierarchy_levels: list[Level] = []
         self._rollout: Any = None
         self._step_locals: dict[str, Any] = {}
         self._episode_end_wrapped = np.zeros(0, dtype=bool)
@@ -402,15 +403,26 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """Per-level defaults of a subclass (e.g. the discount)."""
         return {}
 
-    def _make_learner(
+    def _add_level(
         self,
         level: int,
         observation_space: spaces.Dict,
         action_space: spaces.Box,
         negative_critic: bool,
         buffer_kwargs: dict[str, Any],
-    ) -> OffPolicyAlgorithm:
-        """Build one level's SB3 learner with its hierarchical replay buffer."""
+    ) -> Level:
+        """
+        Build level ``level`` (the next one, lowest first): its SB3 learner with its hierarchical replay buffer,
+        and the hierarchy's settings of it from its kwargs.
+
+        :param level: the level's index
+        :param observation_space: the level's observation space
+        :param action_space: the level's action space (squashed to [-1, 1] above level 0)
+        :param negative_critic: squash its critic to (-∞, 0)
+        :param buffer_kwargs: the level's replay buffer arguments beside those its kwargs give
+        :return: the level, also in :attr:`hierarchy_levels` and as the attribute ``level_<level>`` (its learner)
+        """
+        assert level == len(self.hierarchy_levels), "levels are added lowest first"
         learner_class = self.level_classes[level]
         kwargs, hierarchy = self._split_level_kwargs(level)
         buffer_kwargs = {
@@ -457,11 +469,15 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             ) from error
         except (AssertionError, ValueError) as error:
             raise self._learner_error(error, level, pristine, build) from error
-        learner._hierarchy_gradient_steps = float(hierarchy.get("gradient_steps", 1.0))  # type: ignore[attr-defined]
-        learner._hierarchy_learning_starts = int(hierarchy.get("learning_starts", 0))  # type: ignore[attr-defined]
-        learner._hierarchy_uniform_warmup = bool(hierarchy.get("uniform_warmup", True))  # type: ignore[attr-defined]
-        learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
-        return learner
+        new_level = Level(
+            learner,
+            gradient_steps=float(hierarchy.get("gradient_steps", 1.0)),
+            learning_starts=int(hierarchy.get("learning_starts", 0)),
+            uniform_warmup=bool(hierarchy.get("uniform_warmup", True)),
+        )
+        self.hierarchy_levels.append(new_level)
+        setattr(self, f"level_{level}", learner)  # the learner's saved parameters are named after this attribute
+        return new_level
 
     def _level_owner(self, level: int) -> str:
         """A level as messages name it: ``level 1 (high) of HiTS``."""
@@ -480,8 +496,8 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     @property
     def levels(self) -> list[OffPolicyAlgorithm]:
-        """The levels' learners, lowest first."""
-        return [getattr(self, f"level_{level}") for level in range(self.n_levels)]
+        """The levels' learners, lowest first (their :class:`~sb3_hits.levels.Level`: :attr:`hierarchy_levels`)."""
+        return [level.learner for level in self.hierarchy_levels]
 
     @property
     def replay_buffer(self) -> list[HierarchicalReplayBuffer] | None:
@@ -490,32 +506,25 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         this attribute: ``CheckpointCallback(save_replay_buffer=True)`` then saves them all with
         :meth:`save_replay_buffer`.
         """
-        if not all(hasattr(self, f"level_{level}") for level in range(self.n_levels)):
+        if len(self.hierarchy_levels) < self.n_levels:
             return None
-        return [learner.replay_buffer for learner in self.levels]  # type: ignore[misc]
+        return [level.replay_buffer for level in self.hierarchy_levels]
 
     def _restore_level_states(self) -> None:
         if self._level_states is None:
             return
-        for learner, state in zip(self.levels, self._level_states):
-            for key, value in state.items():
-                setattr(learner, key, value)
+        for level, state in zip(self.hierarchy_levels, self._level_states):
+            level.restore_state(state)
 
     def _collect_level_states(self) -> None:
-        self._level_states = [
-            {
-                "_n_updates": learner._n_updates,
-                "num_timesteps": learner.num_timesteps,
-                "_gradient_step_credit": learner._gradient_step_credit,  # type: ignore[attr-defined]
-            }
-            for learner in self.levels
-        ]
+        self._level_states = [level.saved_state() for level in self.hierarchy_levels]
 
     # ------------------------------------------------------------------ saving
     def _excluded_save_params(self) -> list[str]:
         return [
             *super()._excluded_save_params(),
             *(f"level_{level}" for level in range(self.n_levels)),
+            "hierarchy_levels",
             "_rollout",
             "_step_locals",
             "_episode_end_wrapped",
@@ -560,17 +569,16 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         """
         buffers = load_from_pkl(path, self.verbose)
         checks.check_loaded_buffers(buffers, self, path)
-        for level, learner in enumerate(self.levels):
-            buffer = buffers[f"level_{level}"]
+        for index, level in enumerate(self.hierarchy_levels):
+            buffer = buffers[f"level_{index}"]
             assert isinstance(buffer, HierarchicalReplayBuffer)
             buffer.device = self.device
-            learner.replay_buffer = buffer
+            level.learner.replay_buffer = buffer
         self._attach_buffer_functions()
 
     def _attach_buffer_functions(self) -> None:
         """(Re)attach the reward functions that buffers need for hindsight goals."""
-        top_buffer = self.levels[-1].replay_buffer
-        assert isinstance(top_buffer, HierarchicalReplayBuffer)
+        top_buffer = self.hierarchy_levels[-1].replay_buffer
         top_buffer.hindsight_goal_filter = self.hindsight_goal_filter
         top_buffer.check_sampling_options()
 
@@ -642,20 +650,6 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             rewards = self.env.env_method("compute_reward", achieved_goal, desired_goal, None, indices=[0])[0]
         return checks.check_batch_rewards(rewards, len(achieved_goal), getattr(self, "check_finite", True))
 
-    def _step_env(self, actions: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        """
-        Step the VecEnv; refuse non-finite observations and rewards unless ``check_finite`` is off.
-
-        :param actions: the env actions
-        :return: the VecEnv's observations, rewards, dones and infos
-        """
-        assert self.env is not None
-        new_obs, rewards, dones, infos = self.env.step(actions)
-        if getattr(self, "check_finite", True):
-            assert isinstance(new_obs, dict)
-            checks.check_finite_step(type(self).__name__, self.num_timesteps + 1, new_obs, rewards, infos)
-        return new_obs, rewards, dones, infos
-
     # ------------------------------------------------------------------ acting
     @staticmethod
     def _select(observation: dict[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
@@ -676,15 +670,17 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         :param deterministic: per entry (or for all), whether to take the mean action
         :param explore: training: uniform actions before ``learning_starts`` (unless the level's ``uniform_warmup``
             is off) and for the random-action share
-        :return: scaled actions
+        :return: scaled actions (a level's ``scripted_actions``, if it has them, as they are)
         """
-        learner = self.levels[level]
+        settings = self.hierarchy_levels[level]
+        learner = settings.learner
         n_actions = len(next(iter(observation.values())))
         action_dim = get_action_dim(learner.action_space)
         deterministic_mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (n_actions,))
-        warming_up = self.num_timesteps < learner._hierarchy_learning_starts  # type: ignore[attr-defined]
-        # Models saved before the option have no attribute: they warmed up uniformly.
-        if explore and warming_up and getattr(learner, "_hierarchy_uniform_warmup", True):
+        if settings.scripted_actions is not None:
+            scripted = settings.scripted_actions(observation, deterministic_mask)
+            return np.asarray(scripted, dtype=np.float32).reshape(n_actions, action_dim)
+        if explore and settings.warming_up(self.num_timesteps) and settings.uniform_warmup:
             return self._rng.uniform(-1.0, 1.0, size=(n_actions, action_dim)).astype(np.float32)
         act_numpy = getattr(learner, "act_numpy", None)
         if act_numpy is not None:  # a learner that does not compute with torch (the JAX learner): NumPy in and out
@@ -742,7 +738,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
 
     def _env_actions(self, scaled_actions: np.ndarray) -> np.ndarray:
         """Map level 0's squashed actions onto the env's action space."""
-        return self.level_0.policy.unscale_action(scaled_actions)  # type: ignore[attr-defined]
+        return self.hierarchy_levels[0].learner.policy.unscale_action(scaled_actions)
 
     # ------------------------------------------------------------------ training
     def _setup_model(self) -> None:
@@ -750,6 +746,7 @@ class HierarchicalAlgorithm(BaseAlgorithm):
             raise ValueError("No subgoal spec: pass `subgoal_spec=` or an env with `subgoal_spec`.")
         self.set_random_seed(self.seed)
         self._rng = np.random.default_rng(self.seed)
+        self.hierarchy_levels = []
         self._build_levels()
         self._restore_level_states()
         self._attach_buffer_functions()
@@ -759,27 +756,9 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         raise NotImplementedError
 
     def _train_levels(self, env_steps: int) -> None:
-        """
-        Give every level ``gradient_steps · env_steps`` more gradient steps (fractions carried over).
-
-        Steps taken before ``learning_starts`` or while a level has nothing to sample earn no gradient steps, as in
-        the original: banking them would spend a whole episode's worth of updates on a level's first few
-        transitions.
-        """
-        for learner in self.levels:
-            learner._gradient_step_credit += learner._hierarchy_gradient_steps * env_steps  # type: ignore[attr-defined]
-            buffer = learner.replay_buffer
-            assert isinstance(buffer, HierarchicalReplayBuffer)
-            if self.num_timesteps < learner._hierarchy_learning_starts or buffer.n_sampleable == 0:  # type: ignore[attr-defined]
-                learner._gradient_step_credit = 0.0  # type: ignore[attr-defined]
-                continue
-            gradient_steps = int(learner._gradient_step_credit)  # type: ignore[attr-defined]
-            if gradient_steps == 0:
-                continue
-            learner._gradient_step_credit -= gradient_steps  # type: ignore[attr-defined]
-            learner._current_progress_remaining = self._current_progress_remaining
-            learner.train(gradient_steps=gradient_steps, batch_size=learner.batch_size)
-            learner.num_timesteps = self.num_timesteps
+        """Every level earns and takes its gradient steps for ``env_steps`` more env steps (:meth:`Level.train`)."""
+        for level in self.hierarchy_levels:
+            level.train(env_steps, self.num_timesteps, self._current_progress_remaining)
 
     def _set_level_loggers(self) -> None:
         for level, learner in enumerate(self.levels):
@@ -836,192 +815,3 @@ class HierarchicalAlgorithm(BaseAlgorithm):
         callback.on_rollout_end()
         callback.on_training_end()
         return self
-
-    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
-        result = super()._setup_learn(*args, **kwargs)
-        assert self.env is not None
-        # Which envs can be told to end episodes, and whether they interrupt subgoals at events.
-        self._episode_end_wrapped = np.asarray(self.env.env_is_wrapped(HierarchyEpisodeEnd), dtype=bool)
-        self._interrupting_envs = self._envs_interrupt_subgoals()
-        self._check_episode_end_requests()
-        return result
-
-    def _new_rollout(self) -> Any:
-        raise NotImplementedError
-
-    def _rollout_step(self) -> int:
-        """Advance every env by one step; return the number of episodes that ended."""
-        raise NotImplementedError
-
-    def _record_step_locals(
-        self,
-        new_obs: dict[str, np.ndarray],
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        episode_ends: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        """
-        Keep the last env step's variables under the names SB3's callbacks read from ``self.locals``.
-
-        :param new_obs: the observations after the step (after resets)
-        :param actions: the env actions taken
-        :param rewards: the env rewards
-        :param episode_ends: per env, whether its episode ended at this step (by the env or the subgoal budget)
-        :param infos: the env infos
-        """
-        self._step_locals = {
-            "new_obs": new_obs,
-            "actions": actions,
-            "rewards": rewards,
-            "dones": episode_ends,
-            "infos": infos,
-        }
-
-    def _record_hierarchy_stats(self) -> None:
-        """Log the hierarchy's metrics (subgoal achievement rate, mean Δt, testing-penalty rate)."""
-        stats = getattr(self._rollout, "stats", None)
-        if isinstance(stats, RolloutStats):
-            stats.record(self.logger)
-
-    def _dump_logs(self) -> None:
-        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
-        elapsed = max((time.time_ns() - self.start_time) / 1e9, 1e-9)
-        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
-        self.logger.record("time/episodes", self._episode_num, exclude="tensorboard")
-        if len(self.ep_info_buffer) > 0:
-            self.logger.record("rollout/ep_rew_mean", float(np.mean([info["r"] for info in self.ep_info_buffer])))
-            self.logger.record("rollout/ep_len_mean", float(np.mean([info["l"] for info in self.ep_info_buffer])))
-        if len(self.ep_success_buffer) > 0:
-            self.logger.record("rollout/success_rate", float(np.mean(self.ep_success_buffer)))
-        self._record_hierarchy_stats()
-        self.logger.record("time/fps", fps)
-        self.logger.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
-        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
-        self.logger.dump(step=self.num_timesteps)
-
-    def _end_episode_stats(self, episode_return: float, episode_length: int, success: bool) -> None:
-        assert self.ep_info_buffer is not None and self.ep_success_buffer is not None
-        self.ep_info_buffer.append({"r": episode_return, "l": episode_length, "t": time.time() - self.start_time / 1e9})
-        self.ep_success_buffer.append(float(success))
-        self._episode_num += 1
-
-    @staticmethod
-    def _terminal_observations(
-        new_obs: dict[str, np.ndarray], dones: np.ndarray, infos: list[dict[str, Any]]
-    ) -> dict[str, np.ndarray]:
-        """The true next observations: the VecEnv has already reset envs that are done."""
-        next_obs = {key: value.copy() for key, value in new_obs.items()}
-        for env_index in np.flatnonzero(dones):
-            terminal = infos[env_index].get("terminal_observation")
-            if terminal is not None:
-                for key in next_obs:
-                    next_obs[key][env_index] = terminal[key]
-        return next_obs
-
-    def _check_episode_end_requests(self) -> None:
-        """
-        Tell the wrapped envs whether reaching the env goal ends an episode (HAC's does, HiTS's does not), and
-        stop asking envs for episode ends they cannot be told about (HAC's rules pickled to worker processes).
-        """
-        assert self.env is not None
-        wrapped = [int(index) for index in np.flatnonzero(self._episode_end_wrapped)]
-        if wrapped:
-            self.env.env_method("end_episodes_at_env_goal", self._ends_episodes_at_env_goal(), indices=wrapped)
-
-    def _ends_episodes_at_env_goal(self) -> bool:
-        """Whether the hierarchy ends an episode when the env goal is reached, even if the env does not."""
-        return False
-
-    def _envs_interrupt_subgoals(self) -> bool:
-        """Whether the envs may end subgoals at events (they declare ``interrupts_subgoals``, e.g. Tennis2D)."""
-        assert self.env is not None
-        try:
-            return bool(self.env.has_attr("interrupts_subgoals") and self.env.get_attr("interrupts_subgoals")[0])
-        except AttributeError:
-            return False
-
-    def _end_episode_at_interrupt(self, env_index: int) -> None:
-        """
-        The last budgeted top-level action of env ``env_index`` started: if the env interrupts it, that step ends
-        the episode (through :class:`HierarchyEpisodeEnd`, so that the wrappers around the env see it).
-        """
-        assert self.env is not None
-        wrapped = env_index < len(self._episode_end_wrapped) and self._episode_end_wrapped[env_index]
-        if wrapped and self._interrupting_envs:
-            self.env.env_method("end_episode_at_interrupt", indices=[env_index])
-
-    def _request_episode_end(self, env_index: int, rule: EpisodeEndRule | None = None) -> None:
-        """
-        Ask env ``env_index`` to truncate its next step (if ``rule`` holds), so that the wrappers around it see the
-        episode end; envs without :class:`HierarchyEpisodeEnd` are reset directly instead (:meth:`_reset_env`).
-
-        :param env_index: the env
-        :param rule: the condition on the step's observation (``None``: always)
-        """
-        assert self.env is not None
-        if env_index < len(self._episode_end_wrapped) and self._episode_end_wrapped[env_index]:
-            self.env.env_method("request_episode_end", rule, indices=[env_index])
-
-    def _reset_env(self, env_index: int) -> dict[str, np.ndarray]:
-        """Reset one env of the VecEnv (the hierarchy ended its episode, e.g. for the subgoal budget)."""
-        assert self.env is not None
-        if not self._warned_direct_reset:
-            self._warned_direct_reset = True
-            if env_index < len(self._episode_end_wrapped) and self._episode_end_wrapped[env_index]:
-                reason = (
-                    "its HierarchyEpisodeEnd wrapper did not end it (its goal check sees the env's own observation, "
-                    "which differs from the one the hierarchy gets, e.g. under VecNormalize)"
-                )
-            else:
-                reason = (
-                    "the env has no HierarchyEpisodeEnd wrapper: wrap each env in sb3_hits.HierarchyEpisodeEnd "
-                    "inside Monitor, e.g. make_vec_env(lambda: HierarchyEpisodeEnd(gym.make(env_id)), ...), or pass "
-                    "a single env or its id"
-                )
-            warnings.warn(
-                f"{type(self).__name__} ended an episode of env {env_index} (subgoal budget or env goal) by resetting "
-                "the env itself, so wrappers around the env (Monitor's episode rows, VecNormalize, VecMonitor) do not "
-                f"see that episode end: {reason}.",
-                stacklevel=2,
-            )
-        result = self.env.env_method("reset", indices=[env_index])[0]
-        observation = result[0] if isinstance(result, tuple) else result
-        return {key: np.asarray(value) for key, value in observation.items()}
-
-
-def with_episode_end(env: GymEnv) -> GymEnv:
-    """
-    A single env with :class:`HierarchyEpisodeEnd`: directly inside its ``Monitor`` if it has one (so that the
-    Monitor sees the hierarchy's episode ends), else around it (SB3 then adds its Monitor outside). VecEnvs are
-    returned as given.
-
-    :param env: the env
-    """
-    if not isinstance(env, gym.Env) or is_wrapped(env, HierarchyEpisodeEnd):
-        return env
-    wrapper: Any = env
-    while isinstance(wrapper, gym.Wrapper):
-        if isinstance(wrapper, Monitor):
-            wrapper.env = HierarchyEpisodeEnd(wrapper.env)
-            return env
-        wrapper = wrapper.env
-    return HierarchyEpisodeEnd(env)
-
-
-class RolloutStats:
-    """Windows of per-segment statistics for the hierarchy's logs."""
-
-    def __init__(self, window: int) -> None:
-        self.subgoal_achieved: deque[float] = deque(maxlen=window)
-        self.delta_t: deque[float] = deque(maxlen=window)
-        self.testing_missed: deque[float] = deque(maxlen=window)
-
-    def record(self, logger: Logger, prefix: str = "hierarchy/") -> None:
-        for name, values in (
-            ("subgoal_achievement_rate", self.subgoal_achieved),
-            ("mean_delta_t", self.delta_t),
-            ("testing_penalty_rate", self.testing_missed),
-        ):
-            if values:
-                logger.record(prefix + name, float(np.mean(values)))

@@ -282,8 +282,9 @@ def test_no_gradient_steps_are_banked_while_a_level_has_nothing_to_sample():
         learner_kwargs=dict(batch_size=16, gradient_steps=1.0, policy_kwargs=dict(net_arch=[8])),
     )
     # 500 env steps before anything was stored earn nothing (banked, they would all go to the first transitions).
-    model._train_levels(500)
-    assert [level._gradient_step_credit for level in model.levels] == [0.0, 0.0]
+    for level in model.hierarchy_levels:
+        level.train(500, num_timesteps=500, progress_remaining=1.0)
+    assert [level.gradient_step_credit for level in model.hierarchy_levels] == [0.0, 0.0]
     assert [level._n_updates for level in model.levels] == [0, 0]
 
 
@@ -313,18 +314,19 @@ def test_warmup_actions_uniform_or_from_the_untrained_policy(uniform_warmup):
         learner_kwargs=dict(buffer_size=1000, learning_starts=10**9, policy_kwargs=dict(net_arch=[8])),
         low_kwargs=dict(uniform_warmup=uniform_warmup),
     )
-    assert model.low._hierarchy_uniform_warmup is uniform_warmup
+    assert model.hierarchy_levels[0].uniform_warmup is uniform_warmup
     with th.no_grad():
         # A policy that always pushes right: pre-tanh mean 3, σ = e^-12 (a sample is tanh(3) to 1e-5).
         model.low.actor.mu.weight.zero_()
         model.low.actor.mu.bias.fill_(3.0)
         model.low.actor.log_std.weight.zero_()
         model.low.actor.log_std.bias.fill_(-12.0)
-    space = model.low.observation_space
-    low_observation = {key: np.stack([space[key].sample() for _ in range(64)]) for key in space.spaces}
-    actions = model._level_actions(0, low_observation, deterministic=False, explore=True)
+    step(model, 40)  # before learning_starts: its first segments are stored
+    stored = model.low.replay_buffer.pos
+    assert stored >= 20
+    actions = model.low.replay_buffer.actions[:stored, 0, 0]
     if uniform_warmup:
-        assert actions.min() < 0.0 < actions.max()  # uniform over [-1, 1]: 64 draws all near 0.995 cannot happen
+        assert actions.min() < 0.0 < actions.max()  # uniform over [-1, 1]: 20 draws all near 0.995 cannot happen
     else:
         np.testing.assert_allclose(actions, np.tanh(3.0), atol=1e-4)
 
@@ -466,12 +468,12 @@ def test_an_interruption_ends_the_segment_at_that_step():
     assert low.pos == 3 and high.pos == 0  # the high episode is stored when it ends
     np.testing.assert_array_equal(low.dones[:3, 0], [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(low.timeouts[:3, 0], [0.0, 0.0, 1.0])  # cut short: bootstrapped
-    transition = model._rollout.envs[0].high_transitions[0]
+    transition = model._rollout.envs[0].high_episode.transitions[0]
     # Relabeled to the reached x = -0.1, its Δt to the elapsed 3 steps minus U(0, 1): in (2, 3].
     np.testing.assert_allclose(transition[2][0], -0.1, atol=1e-6)
     assert 2.0 <= model.decode_delta_t(transition[2][-1]) <= 3.0
     assert transition[5] == 3
-    assert model._rollout.envs[0].penalty_transitions == []  # an interrupted subgoal is not judged
+    assert model._rollout.envs[0].high_episode.penalties == []  # an interrupted subgoal is not judged
     assert model._rollout.time_left[0] == 0.0 and model._rollout.envs[0].subgoals_used == 1
     step(model, 10)  # the second (last) subgoal runs its 10 steps: the budget ends the episode
     assert model._episode_num == 1 and low.pos == 13
@@ -490,3 +492,26 @@ def test_an_interruption_of_the_last_subgoal_ends_the_episode_through_the_wrappe
     assert model._episode_num == 1
     assert model._step_locals["infos"][0].get("hierarchy_truncated") is True
     np.testing.assert_array_equal(high_buffer(model).segment_steps[:1, 0], [3])
+
+
+def test_the_lower_level_sees_and_is_rewarded_as_the_timed_goal_wrapper_shows_it():
+    # Subgoal x = -0.1 due after Δt = 2.5: 3 steps at full speed from -0.4 reach it when due (reward 1 then).
+    from sb3_hits import TimedGoalWrapper
+
+    model = make_static_hits()
+    force_actions(model, {1: [-0.1, DELTA_T_2_5], 0: FULL_SPEED})
+    step(model, 3)
+    buffer = model.low.replay_buffer
+    wrapper = TimedGoalWrapper(make_gate_env(gate=False), delta_t_max=10.0)
+    subgoal, delta_t = model.decode_timed_subgoal(np.array([-0.1, DELTA_T_2_5], dtype=np.float32))
+    observation, _ = wrapper.reset(seed=0, options={"subgoal": subgoal, "delta_t": float(delta_t)})
+    for index in range(3):
+        next_observation, reward, terminated, truncated, _ = wrapper.step(np.array(FULL_SPEED, dtype=np.float32))
+        for key, value in observation.items():
+            np.testing.assert_array_equal(buffer.observations[key][index, 0], value, err_msg=key)
+            np.testing.assert_array_equal(buffer.next_observations[key][index, 0], next_observation[key], err_msg=key)
+        assert (buffer.rewards[index, 0], buffer.dones[index, 0]) == (reward, float(terminated))
+        assert not truncated
+        observation = next_observation
+    assert terminated and buffer.pos == 3
+    np.testing.assert_array_equal(buffer.rewards[:3, 0], [0.0, 0.0, 1.0])
