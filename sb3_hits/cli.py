@@ -406,12 +406,14 @@ def diagnose(args: argparse.Namespace) -> Any:
 
     from sb3_hits.diagnostics import diagnose as measure
     from sb3_hits.diagnostics import format_diagnosis
+    from sb3_hits.hits import HiTS
     from sb3_hits.zoo.enjoy import load_model
 
     path, env_kwargs = _model_path(args)
     env_kwargs.update(parse_key_values(args.env_kwargs) or {})
     env = gym.make(args.env, **env_kwargs)
     model = load_model("hits", path, env, device=args.device)
+    assert isinstance(model, HiTS), "load_model('hits', ...) loads HiTS models"
     diagnosis = measure(model, env, args.n_episodes, deterministic=not args.stochastic, seed=args.seed)
     policy = "exploring" if args.stochastic else "deterministic"
     print(f"{path} on {args.env}, {args.n_episodes} episodes of the {policy} policy:\n")

@@ -129,7 +129,7 @@ def _run_episode(model: HiTS, env: gym.Env, seed: int | None, deterministic: boo
 
 
 def _high_entropy_coefficient(model: HiTS) -> float | None:
-    learner = model.high
+    learner: Any = model.high
     if hasattr(learner, "min_q_numpy"):  # the JAX learner
         return float(learner.entropy_coefficient)
     log_coefficient = getattr(learner, "log_ent_coef", None)
@@ -143,7 +143,7 @@ def _high_entropy_coefficient(model: HiTS) -> float | None:
 
 def _high_initial_q(model: HiTS, observations: list[dict[str, np.ndarray]]) -> float | None:
     """Mean of the higher level's (smaller) Q at these observations and its mean action."""
-    learner = model.high
+    learner: Any = model.high
     if not observations:
         return None
     batch = {key: np.stack([observation[key] for observation in observations]) for key in observations[0]}

@@ -740,7 +740,8 @@ class JaxSAC(SbxSAC):
     @property
     def entropy_coefficient(self) -> float:
         """The current entropy coefficient α."""
-        return float(self.ent_coef.apply({"params": self.ent_coef_state.params}))
+        coefficient = cast(jax.Array, self.ent_coef.apply({"params": self.ent_coef_state.params}))
+        return float(np.asarray(coefficient))
 
     def _flat_observations(self, observations: dict[str, Any] | np.ndarray) -> np.ndarray:
         """Float32 observations, Dict entries concatenated in the space's key order."""
