@@ -32,6 +32,8 @@ AT_BOUND_SHARE = 0.3  # subgoal coordinates within 2% of the space's bounds
 COLLAPSED_ENTROPY_COEFFICIENT = 1e-3
 # The critic "expects never to succeed" within this share of the lowest return, -1 / (1 - γ).
 CRITIC_FLOOR_SHARE = 0.8
+# Above this share of the lowest return, a critic of a policy that does not succeed is optimistic.
+OPTIMISTIC_CRITIC_SHARE = 0.5
 
 
 @dataclass
@@ -275,6 +277,20 @@ def findings(diagnosis: HiTSDiagnosis) -> list[str]:
             f"return {d.high_q_floor:.1f}: it expects never to reach the goal, so it has not yet seen it reached "
             "(also in hindsight). More training, or a subgoal space in which the goal can be expressed, help."
         )
+    if (
+        d.high_initial_q is not None
+        and d.high_q_floor is not None
+        and d.success_rate < 0.1
+        and d.high_initial_q > OPTIMISTIC_CRITIC_SHARE * d.high_q_floor
+    ):
+        messages.append(
+            f"The higher level's critic values the episodes' start at {d.high_initial_q:.1f} (the goal about "
+            f"{_decisions_to_goal(d.high_initial_q, d.high_q_floor):.0f} subgoals away), yet these episodes reach it "
+            f"{d.success_rate:.0%} of the time: it is optimistic about a plan that fails, typically from hindsight "
+            "goals near the real one. The exploring policy may still succeed: compare diagnose(..., "
+            "deterministic=False); more training, or a higher entropy target for the higher level, help it find "
+            "out."
+        )
     achievement = d.subgoal_achievement_rate
     if d.success_rate < 0.1 and achievement is not None and achievement >= 0.8:
         messages.append(
@@ -288,6 +304,12 @@ def findings(diagnosis: HiTSDiagnosis) -> list[str]:
             f"{_share(achievement)}, mean Δt {d.mean_delta_t:.1f} of {d.delta_t_max:g}."
         )
     return messages
+
+
+def _decisions_to_goal(q_value: float, q_floor: float) -> float:
+    """The n with ``-(1 - γⁿ) / (1 - γ) = q_value`` (−1 per subgoal until the goal), for ``q_floor = -1 / (1 - γ)``."""
+    gamma = 1.0 + 1.0 / q_floor
+    return float(np.log(1.0 - q_value / q_floor) / np.log(gamma))
 
 
 def _share(value: float | None) -> str:

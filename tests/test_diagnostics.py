@@ -83,6 +83,11 @@ def _diagnosis(**values: Any) -> HiTSDiagnosis:
         ({"shortest_delta_t_share": 0.6}, "60% of the subgoals last at most two steps"),
         ({"high_entropy_coefficient": 1e-4}, "The higher level's entropy coefficient is 1.0e-04"),
         ({"high_initial_q": -30.0}, "The higher level's critic values the episodes' start at -30.0, near the lowest"),
+        # γ = 1 - 1/33.3 ≈ 0.97: -(1 - γⁿ)/(1 - γ) = -8 gives γⁿ = 0.76, n = ln 0.76 / ln 0.97 ≈ 9.
+        (
+            {"high_initial_q": -8.0, "success_rate": 0.0, "subgoal_achievement_rate": 0.5},
+            "The higher level's critic values the episodes' start at -8.0 (the goal about 9 subgoals away), yet",
+        ),
     ],
 )
 def test_each_finding_fires_on_its_measurement(values: dict[str, Any], expected: str) -> None:
