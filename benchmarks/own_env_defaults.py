@@ -167,6 +167,21 @@ def success_at(record: dict[str, Any], steps: int) -> float | None:
     return values[-1] if values else None
 
 
+def compact_table(runs: list[dict[str, Any]], checkpoints: list[int], settings: tuple[str, ...]) -> list[str]:
+    """One row per task: each setting's mean success at each checkpoint (seeds in the header)."""
+    header = "| task | " + " | ".join(f"{setting} at {steps:,}" for setting in settings for steps in checkpoints) + " |"
+    lines = [header, "|---|" + "---|" * (len(settings) * len(checkpoints))]
+    for task in sorted({run["task"] for run in runs}):
+        cells = []
+        for setting in settings:
+            group = [run for run in runs if run["task"] == task and run["setting"] == setting]
+            for steps in checkpoints:
+                values = [value for value in (success_at(run, steps) for run in group) if value is not None]
+                cells.append(f"{np.mean(values):.2f} ({len(values)})" if values else "–")
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def report(checkpoints: list[int]) -> str:
     """Markdown table: per task and setting, mean ± std of the seeds' success at each checkpoint."""
     runs = load_runs()
@@ -180,6 +195,12 @@ def report(checkpoints: list[int]) -> str:
         "episode with one gradient step per env step. The learner column names the SAC implementation of both.",
         "The defaults were chosen on " + ", ".join(timing_tasks.TUNING_TASKS) + " only; the other tasks were kept",
         "out of that choice.",
+        "",
+        "Summary, HiTS on its defaults against SAC+HER: mean success (number of seeds).",
+        "",
+        *compact_table(runs, checkpoints, ("hits", "sac-her")),
+        "",
+        "Every run:",
         "",
         "| task | setting | learner | seeds | "
         + " | ".join(f"{steps:,} steps" for steps in checkpoints)
