@@ -22,6 +22,9 @@ from engine_equivalence import FIXTURE, _runs, run
 
 EXPECTED = json.loads(FIXTURE.read_text())
 
+# Six short trainings (about 30 s): run with the whole suite, or alone when changing the engine.
+pytestmark = pytest.mark.slow
+
 
 def assert_same(actual: Any, expected: Any, where: str) -> None:
     if isinstance(expected, dict):

@@ -29,6 +29,7 @@ def test_importing_the_envs_loads_no_old_module_and_no_mujoco() -> None:
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout == "[]\n"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not CHECKPOINT.is_file(), reason="the committed UR5 checkpoint is not in this checkout")
 def test_a_model_saved_in_the_flat_layout_loads() -> None:
     from sb3_hits import HiTS
