@@ -84,6 +84,9 @@ SETTINGS: dict[str, Callable[[str, int, str], Any]] = {
     "hits-dt-half-T": lambda env_id, seed, learner: make_hits(
         env_id, seed, learner, delta_t_max=time_limit(env_id) / 2
     ),
+    "hits-dt-third-T": lambda env_id, seed, learner: make_hits(
+        env_id, seed, learner, delta_t_max=time_limit(env_id) / 3
+    ),
     "sac-her": make_sac_her,
 }
 

@@ -57,10 +57,11 @@ class _HiTSRollout(Rollout):
         self.time_left[env_index] = 0.0
 
 
-# Without a budget, Δt_max = T / 3: the higher level decides about 6 times per episode while it explores (Δt
-# uniform in [0, Δt_max]). Chosen with the gradient steps below on an untuned timing task
-# (benchmarks/results/own_env/table.md); the paper's envs set their own in rl_zoo_hyperparams/hits.yml.
-SUBGOALS_PER_EPISODE_WITHOUT_BUDGET = 3
+# Without a budget, Δt_max = T / 10: ten full-length subgoals fill an episode. Chosen with the gradient steps below
+# on an untuned timing task (benchmarks/results/own_env/table.md: T / 10 succeeds 0.98 over 4 seeds at 6e4 steps, T / 3
+# 0.55 and T / 2 0.52, a budget of 10 0.78; one gradient step per env step 0 of 3 seeds); the paper's envs set
+# their own in rl_zoo_hyperparams/hits.yml.
+SUBGOALS_PER_EPISODE_WITHOUT_BUDGET = 10
 # Gradient steps per env step of each level.
 GRADIENT_STEPS_PER_ENV_STEP = 0.5
 
@@ -79,7 +80,7 @@ class HiTS(HierarchicalAlgorithm):
     :param env: a goal-based env declaring ``subgoal_spec`` (or pass ``subgoal_spec``), an env id or a VecEnv
     :param subgoal_budget: timed subgoals per episode; the episode ends when they are used up. ``None`` (default):
         no budget, episodes last until the env ends them
-    :param delta_t_max: Δt_max in env steps (default: T / subgoal_budget with a budget, T / 3 without)
+    :param delta_t_max: Δt_max in env steps (default: T / subgoal_budget with a budget, T / 10 without)
     :param delta_t_min: Δt_min, the shortest Δt the higher level may choose
     :param subgoal_spec: the subgoal space (default: ``env.unwrapped.subgoal_spec``)
     :param high_class: SB3 off-policy class of the higher level (default: the class ``learner`` names; SAC, TD3,

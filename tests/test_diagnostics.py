@@ -38,14 +38,14 @@ class StandStillHiTS(HiTS):
 def test_a_scripted_run_is_measured_exactly() -> None:
     model = StandStillHiTS("MultiInputPolicy", "MomentumGate-v1", seed=0, **SMALL)
     diagnosis = diagnose(model, gym.make("MomentumGate-v1"), n_episodes=2)
-    # T = 100 steps of Δt = 5: 20 subgoals per episode, all achieved (the cart stands still), none at Δt_max = 100/3.
+    # T = 100 steps of Δt = 5: 20 subgoals per episode, all achieved (the cart stands still), none at Δt_max = 10.
     assert diagnosis.success_rate == 0.0 and diagnosis.mean_episode_length == 100.0
     assert diagnosis.subgoals_per_episode == 20.0 and diagnosis.subgoal_achievement_rate == 1.0
     assert diagnosis.mean_delta_t == 5.0 and diagnosis.longest_delta_t_share == 0.0
     assert diagnosis.shortest_delta_t_share == 0.0 and diagnosis.budget_ended == 0.0
     # Subgoal (x, v / v_max) = (-0.5, 0): the velocity sits at the space's lower bound 0, the position does not.
     assert diagnosis.subgoal_at_bound_share == 0.5
-    assert diagnosis.delta_t_max == pytest.approx(100 / 3) and diagnosis.subgoal_budget is None
+    assert diagnosis.delta_t_max == 10.0 and diagnosis.subgoal_budget is None
     assert diagnosis.high_q_floor == pytest.approx(-1 / (1 - 0.97))
     assert diagnosis.high_entropy_coefficient == pytest.approx(1.0)  # SAC's "auto" starts at 1
     assert diagnosis.high_initial_q is not None

@@ -24,7 +24,7 @@ def test_a_sound_env_passes_with_its_figures() -> None:
     report = check_env("MomentumGate-v1", **QUICK)
     assert report.ok and report.errors == [] and report.warnings == []
     assert report.measured["T (max_episode_steps)"] == 100
-    assert report.measured["delta_t_max"] == pytest.approx(33.333)  # T / 3 without a budget
+    assert report.measured["delta_t_max"] == 10.0  # T / 10 without a budget
     assert "nothing to fix" in str(report)
 
 

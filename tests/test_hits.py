@@ -355,7 +355,7 @@ def test_bad_inputs_raise_clear_errors():
         HiTS("MultiInputPolicy", make_gate_env(), delta_t_max=0.5)
     with pytest.raises(ValueError, match="subgoal_budget must be at least 1"):
         HiTS("MultiInputPolicy", make_gate_env(), subgoal_budget=0)
-    with pytest.raises(ValueError, match="delta_t_max = T / 3: the env has no registered time limit"):
+    with pytest.raises(ValueError, match="delta_t_max = T / 10: the env has no registered time limit"):
         HiTS("MultiInputPolicy", GateEnv())
     with pytest.raises(ValueError, match="delta_t_max = T / subgoal_budget: the env has no registered time limit"):
         HiTS("MultiInputPolicy", GateEnv(), subgoal_budget=5)

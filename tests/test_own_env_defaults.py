@@ -33,10 +33,11 @@ def test_the_summary_averages_the_seeds_of_each_setting() -> None:
 
 def test_the_settings_build_what_they_say() -> None:
     hits = benchmark.SETTINGS["hits"]("DoorTiming-v0", 0, "torch")
-    assert hits.subgoal_budget is None and hits.delta_t_max == 50.0  # T = 150, no budget: T / 3
+    assert hits.subgoal_budget is None and hits.delta_t_max == 15.0  # T = 150, no budget: T / 10
     assert [level.gradient_steps for level in hits.hierarchy_levels] == [0.5, 0.5]
     budget = benchmark.SETTINGS["hits-budget10"]("DoorTiming-v0", 0, "torch")
     assert budget.subgoal_budget == 10 and budget.delta_t_max == 15.0
     assert benchmark.SETTINGS["hits-dt-half-T"]("DoorTiming-v0", 0, "torch").delta_t_max == 75.0
+    assert benchmark.SETTINGS["hits-dt-third-T"]("DoorTiming-v0", 0, "torch").delta_t_max == 50.0
     sac = benchmark.SETTINGS["sac-her"]("DoorTiming-v0", 0, "torch")
     assert sac.learning_rate == 1e-3 and sac.batch_size == 256 and sac.gradient_steps == -1
