@@ -27,6 +27,8 @@ import timing_tasks  # (registers the tasks)
 
 RESULTS = Path(__file__).resolve().parent / "results" / "own_env"
 EVAL_SEED = 100_000
+# Evaluations up to one episode past a checkpoint count as at the checkpoint (the longest task has T = 150).
+STEP_TOLERANCE = 1_000
 # What a user sets on both algorithms in the issue's trial and the guide: the network, learning rate and batch.
 USER_LEARNER = {"learning_rate": 1e-3, "batch_size": 256, "policy_kwargs": {"net_arch": [64, 64]}}
 
@@ -163,11 +165,14 @@ def load_runs() -> list[dict[str, Any]]:
 
 
 def success_at(record: dict[str, Any], steps: int) -> float | None:
-    """Success rate at the last evaluation at or before ``steps`` (``None`` if the run has not got there)."""
-    if record["rows"][-1]["steps"] < steps:
+    """
+    Success rate at the last evaluation at or before ``steps`` (``None`` if the run has not got there); SAC+HER
+    evaluates at the end of the episode that crosses an evaluation step, so a few steps past it count too.
+    """
+    reached = [row for row in record["rows"] if row["steps"] <= steps + STEP_TOLERANCE]
+    if record["rows"][-1]["steps"] < steps - STEP_TOLERANCE or not reached:
         return None
-    values = [row["success_rate"] for row in record["rows"] if row["steps"] <= steps]
-    return values[-1] if values else None
+    return reached[-1]["success_rate"]
 
 
 def compact_table(runs: list[dict[str, Any]], checkpoints: list[int], settings: tuple[str, ...]) -> list[str]:
@@ -251,6 +256,35 @@ def report(checkpoints: list[int]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot(path: Path, settings: tuple[str, ...] = ("hits", "sac-her", "hits-budget10")) -> None:
+    """Success against steps per task (mean ± std over seeds) of the given settings."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = load_runs()
+    tasks = sorted({run["task"] for run in runs})
+    figure, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.2), sharey=True, squeeze=False)
+    for axis, task in zip(axes[0], tasks):
+        for setting in settings:
+            group = [run for run in runs if run["task"] == task and run["setting"] == setting]
+            if not group:
+                continue
+            length = min(len(run["rows"]) for run in group)
+            steps = np.array([row["steps"] for row in group[0]["rows"][:length]])
+            values = np.array([[row["success_rate"] for row in run["rows"][:length]] for run in group])
+            mean, std = values.mean(axis=0), values.std(axis=0)
+            (line,) = axis.plot(steps, mean, label=f"{setting} ({len(group)} seeds)")
+            axis.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+        title = task + (" (defaults chosen here)" if task in timing_tasks.TUNING_TASKS else "")
+        axis.set(title=title, xlabel="env steps", ylim=(-0.05, 1.05))
+        axis.legend(fontsize=7)
+    axes[0][0].set_ylabel("success rate (deterministic)")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -264,7 +298,7 @@ def main(argv: list[str] | None = None) -> None:
     run.add_argument(
         "--learner", choices=["torch", "jax"], default="torch", help="HiTS's levels' and SAC+HER's (torch: SB3's SAC)"
     )
-    table = commands.add_parser("report", help="write benchmarks/results/own_env/table.md")
+    table = commands.add_parser("report", help="write benchmarks/results/own_env/table.md and curves.png")
     table.add_argument("--checkpoints", type=int, nargs="+", default=[20_000, 40_000, 60_000])
     args = parser.parse_args(argv)
     if args.command == "run":
@@ -273,6 +307,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         text = report(args.checkpoints)
         (RESULTS / "table.md").write_text(text)
+        plot(RESULTS / "curves.png")
         print(text)
 
 

@@ -18,6 +18,9 @@ def test_success_at_a_checkpoint_is_the_last_evaluation_up_to_it() -> None:
     run = record("DoorTiming-v0", "hits", [0.1, 0.4, 0.6])
     assert benchmark.success_at(run, 20_000) == 0.4 and benchmark.success_at(run, 25_000) == 0.4
     assert benchmark.success_at(run, 40_000) is None  # the run has not got there
+    # An evaluation at the end of the episode that crossed 20,000 steps counts as at 20,000.
+    late = {"rows": [{"steps": 10_050, "success_rate": 0.2}, {"steps": 20_120, "success_rate": 0.7}]}
+    assert benchmark.success_at(late, 20_000) == 0.7 and benchmark.success_at(late, 10_000) == 0.2
 
 
 def test_the_summary_averages_the_seeds_of_each_setting() -> None:
