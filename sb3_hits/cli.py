@@ -5,6 +5,8 @@
     sb3-hits enjoy --algo hits --env MomentumGate-v1 --video hits.gif
     sb3-hits tune  --algo hits --env MomentumGate-v1 -n 10000 --n-trials 20 --n-seeds 3 --storage study.log
     sb3-hits plot  --env MomentumGate-v1 --algo hits sac -o curves.png
+    sb3-hits check-env --env MomentumGate-v1 --subgoal-budget 10
+    sb3-hits diagnose  --env MomentumGate-v1 --model logs/hits/MomentumGate-v1_1/MomentumGate-v1.zip
 
 Runs live in rl-zoo's folders (``<log folder>/<algo>/<env>_<n>/``); hyperparameters come from
 ``rl_zoo_hyperparams/<algo>.yml`` (installed with the package) unless ``--conf-file`` says otherwise.
@@ -65,8 +67,8 @@ def parse_key_values(items: Sequence[str] | None) -> dict[str, Any] | None:
     return result
 
 
-def _common(parser: argparse.ArgumentParser, conf: bool = True) -> None:
-    parser.add_argument("--algo", required=True, choices=ALGO_NAMES, help="algorithm (sac: SAC+HER)")
+def _env_options(parser: argparse.ArgumentParser) -> None:
+    """The env, where runs live and how the process runs: shared by the commands that load a model."""
     parser.add_argument("--env", required=True, help="environment id, e.g. Drawbridge-v1")
     parser.add_argument("-f", "--log-folder", default="logs", help="rl-zoo log folder (default: logs)")
     parser.add_argument("--gym-packages", nargs="+", default=[], help="modules to import that register envs")
@@ -74,6 +76,11 @@ def _common(parser: argparse.ArgumentParser, conf: bool = True) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--device", default="auto", help="PyTorch device (default: auto)")
     parser.add_argument("--num-threads", type=int, default=1, help="PyTorch threads (default: 1)")
+
+
+def _common(parser: argparse.ArgumentParser, conf: bool = True) -> None:
+    parser.add_argument("--algo", required=True, choices=ALGO_NAMES, help="algorithm (sac: SAC+HER)")
+    _env_options(parser)
     parser.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info, 2: debug")
     if conf:
         parser.add_argument(
@@ -169,13 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--num-threads", type=int, default=1, help=argparse.SUPPRESS)
 
     diagnose = commands.add_parser("diagnose", help="what a saved HiTS model's levels do, and what is wrong")
-    diagnose.add_argument("--env", required=True, help="environment id")
-    diagnose.add_argument("-f", "--log-folder", default="logs", help="rl-zoo log folder (default: logs)")
-    diagnose.add_argument("--gym-packages", nargs="+", default=[], help="modules to import that register envs")
-    diagnose.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE", help="keyword arguments of the env")
-    diagnose.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
-    diagnose.add_argument("--device", default="auto", help="PyTorch device (default: auto)")
-    diagnose.add_argument("--num-threads", type=int, default=1, help="PyTorch threads (default: 1)")
+    _env_options(diagnose)
     diagnose.set_defaults(algo="hits")
     diagnose.add_argument("--model", default=None, help="model zip (default: the latest run's final model)")
     diagnose.add_argument("--exp-id", type=int, default=0, help="run number <env>_<n> (default 0: the latest)")

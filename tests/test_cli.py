@@ -190,7 +190,7 @@ def test_python_m_sb3_hits_is_the_same_command() -> None:
         timeout=60,
     )
     assert result.returncode == 0
-    assert "{train,enjoy,tune,plot}" in result.stdout
+    assert "{train,enjoy,tune,plot,check-env,diagnose}" in result.stdout
 
 
 def test_default_hyperparameter_files_are_the_checkout_top_level_folder() -> None:
