@@ -58,7 +58,7 @@ class _HiTSRollout(Rollout):
 
 
 # Without a budget, Δt_max = T / 10: ten full-length subgoals fill an episode. Chosen with the gradient steps below
-# on an untuned timing task (benchmarks/results/own_env/table.md: T / 10 succeeds 0.98 over 4 seeds at 6e4 steps, T / 3
+# on an untuned timing task (benchmarks/results/own_env/table.md: T / 10 succeeds 0.97 over 4 seeds at 6e4 steps, T / 3
 # 0.55 and T / 2 0.52, a budget of 10 0.78; one gradient step per env step 0 of 3 seeds); the paper's envs set
 # their own in rl_zoo_hyperparams/hits.yml.
 SUBGOALS_PER_EPISODE_WITHOUT_BUDGET = 10
