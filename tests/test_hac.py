@@ -6,6 +6,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from torch import nn
 
 from sb3_hits import HAC, InterruptSubgoal
+from sb3_hits.common import DEFAULTS_VERSION
 from sb3_hits.hac import with_time_dimension
 
 
@@ -239,7 +240,7 @@ def test_models_saved_by_earlier_versions_keep_the_defaults_they_were_trained_wi
     assert hits.deterministic_testing is True and hits.high_reward == "goal"
     # A model saved now carries the version and rebuilds with today's defaults.
     model = make_static_hac()
-    assert model.defaults_version == 2
+    assert model.defaults_version == DEFAULTS_VERSION
 
 
 def test_critics_are_unsquashed_where_rewards_can_be_positive(tmp_path):

@@ -40,7 +40,7 @@ def test_hits_entry_is_the_released_configuration() -> None:
         assert_level(model.high, 2.733e-3, 0.001086, 0.97, 1024)
         assert model.low.ent_coef_tensor.item() == pytest.approx(0.002610)
         assert model.high.ent_coef_tensor.item() == pytest.approx(1.1267)
-        assert model.low._hierarchy_gradient_steps == model.high._hierarchy_gradient_steps == pytest.approx(0.07)
+        assert [level.gradient_steps for level in model.hierarchy_levels] == pytest.approx([0.07, 0.07])
         # Released: HER "future" with k = 3 at both levels, testing penalty -(budget).
         assert model.low.replay_buffer.n_sampled_goal == model.high.replay_buffer.n_sampled_goal == 3
         assert model.testing_penalty == -22.0
@@ -60,7 +60,7 @@ def test_hac_entry_is_the_released_configuration() -> None:
         # Released: α tuned towards -4.80, starting from log α = -5.
         assert high.target_entropy == pytest.approx(-4.80)
         assert high.log_ent_coef.item() == pytest.approx(-5.0, abs=1e-3)
-        assert low._hierarchy_gradient_steps == high._hierarchy_gradient_steps == pytest.approx(0.07)
+        assert [level.gradient_steps for level in model.hierarchy_levels] == pytest.approx([0.07, 0.07])
     finally:
         model.env.close()
 
