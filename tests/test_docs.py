@@ -6,6 +6,9 @@ import sys
 
 import pytest
 
+# Tens of seconds each: with the whole suite, not the fast development run.
+pytestmark = pytest.mark.slow
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 

@@ -186,6 +186,7 @@ def test_save_load_gives_identical_deterministic_actions(tmp_path):
         assert float(original.log_ent_coef.detach()) == float(restored.log_ent_coef.detach())
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_runs():
     first, second = train_briefly(seed=3, steps=2000), train_briefly(seed=3, steps=2000)
     for level in (0, 1):

@@ -162,6 +162,7 @@ def _flax_gradients_as_torch(gradients: dict[str, Any], prefix: str) -> list[np.
 CASES = [(False, "matching", "auto"), (True, "matching", "auto"), (True, "mse", "auto"), (True, "matching", 0.1)]
 
 
+@pytest.mark.slow  # compiles the update once per case
 @pytest.mark.parametrize(("squashed", "loss", "ent_coef"), CASES)
 def test_losses_and_gradients_equal_fast_sac(squashed: bool, loss: str, ent_coef: Any) -> None:
     fast, learner = _pair(squashed, loss, ent_coef)
@@ -248,6 +249,7 @@ def test_same_seed_same_parameters_after_200_updates() -> None:
     assert not all(np.array_equal(a, b) for a, b in zip(first, other))
 
 
+@pytest.mark.slow
 def test_train_chunks_any_length_with_one_executable_and_logs_fast_sac_keys() -> None:
     learner = _learner_on_momentum_gate(0).learn(150)
     records: dict[str, float] = {}

@@ -4,6 +4,9 @@ import pathlib
 
 import pytest
 
+# Tens of seconds each: with the whole suite, not the fast development run.
+pytestmark = pytest.mark.slow
+
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
