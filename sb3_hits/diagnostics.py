@@ -107,19 +107,20 @@ def _run_episode(model: HiTS, env: gym.Env, seed: int | None, deterministic: boo
     observation, _ = env.reset(seed=seed)
     record = _EpisodeRecord(first_observation=observation)
     state: tuple[np.ndarray, ...] | None = None
-    subgoals_used = 0
     while True:
+        previous = state
         action, state = model.predict(observation, state=state, deterministic=deterministic)
         assert state is not None
-        if int(state[2][0]) > subgoals_used:
-            subgoals_used = int(state[2][0])
-            if model.subgoal_budget is not None and subgoals_used > model.subgoal_budget:
-                limit = model.max_episode_steps
-                record.budget_ended = limit is None or record.length < limit
-                return record
-            # ``state[1]`` holds the time left after this step: Δt is one more.
-            record.delta_ts.append(float(state[1][0]) + 1.0)
-            record.subgoals.append(np.array(state[0][0]))
+        if model.budget_exhausted(state)[0]:
+            limit = model.max_episode_steps
+            record.budget_ended = limit is None or record.length < limit
+            return record
+        started = model.started_subgoal(state, previous)
+        if started is not None:
+            subgoal, delta_t = started
+            assert delta_t is not None
+            record.delta_ts.append(delta_t)
+            record.subgoals.append(np.array(subgoal))
         observation, reward, terminated, truncated, info = env.step(action)
         record.length += 1
         record.success |= bool(info.get("is_success", reward == 0))

@@ -55,7 +55,7 @@ def run_episode(model, env, goal: np.ndarray, seed: int) -> tuple[bool, int, int
     while True:
         action, state = model.predict(observation, state=state, deterministic=True)
         largest_pan = max(largest_pan, abs(float(state[0][0][0])))
-        if model.subgoal_budget is not None and state[2][0] > model.subgoal_budget:
+        if model.budget_exhausted(state)[0]:
             return success, due, missed, seam_only, largest_pan, closest_pan
         observation, reward, terminated, truncated, info = env.step(action)
         success |= bool(info.get("is_success", reward == 0))
