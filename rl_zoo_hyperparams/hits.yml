@@ -15,10 +15,14 @@
 # critic is squashed to (-∞, 0) unless the env maximises a return. Results tables name the settings of each row.
 # Override any value on the command line, e.g. `-params high.learning_rate:1e-3 batch_size:256`.
 
+# Platforms keeps the lower level stochastic while a subgoal is tested, as the released code did: measured
+# here on FastSAC to 1.5e6 steps, 0.70 ± 0.40 over 5 seeds (every seed succeeding at some evaluation) against
+# 0.00 for one seed with deterministic testing and SB3's draw (benchmarks/results/Platforms-v1/table.md).
 Platforms-v1:
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
   subgoal_budget: 10
+  deterministic_testing: false
   delta_t_cost: 0.0532
   learner_kwargs:
     learning_rate: 1.94e-4
@@ -35,6 +39,7 @@ PlatformsBox2D-v1:  # the values of Platforms-v1
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
   subgoal_budget: 10
+  deterministic_testing: false
   delta_t_cost: 0.0532
   learner_kwargs:
     learning_rate: 1.94e-4
@@ -51,6 +56,7 @@ PlatformsTime-v1:  # not tuned: the values of Platforms-v1
   n_timesteps: !!float 5e6
   policy: MultiInputPolicy
   subgoal_budget: 10
+  deterministic_testing: false
   delta_t_cost: 0.0532
   learner_kwargs:
     learning_rate: 1.94e-4
