@@ -77,8 +77,9 @@ def time_limit(env_id: str) -> int:
 
 
 # Setting name → model factory ``(env_id, seed, learner)``. "hits" is HiTS on its defaults; the others are what
-# the guide recommended before (a budget of 10) and the alternatives the defaults were chosen among (on
-# DoorTiming-v0 only). ``--learner jax`` runs both HiTS's levels and SAC+HER on the JAX SAC.
+# the guide recommended before (a budget of 10), the alternatives the defaults were chosen among (on
+# DoorTiming-v0 only), and the lower level kept stochastic while tested (as Platforms-v1's yml entry has it).
+# ``--learner jax`` runs both HiTS's levels and SAC+HER on the JAX SAC.
 SETTINGS: dict[str, Callable[[str, int, str], Any]] = {
     "hits": make_hits,
     "hits-budget10": lambda env_id, seed, learner: make_hits(env_id, seed, learner, subgoal_budget=10),
@@ -88,6 +89,9 @@ SETTINGS: dict[str, Callable[[str, int, str], Any]] = {
     ),
     "hits-dt-third-T": lambda env_id, seed, learner: make_hits(
         env_id, seed, learner, delta_t_max=time_limit(env_id) / 3
+    ),
+    "hits-stochastic-testing": lambda env_id, seed, learner: make_hits(
+        env_id, seed, learner, deterministic_testing=False
     ),
     "sac-her": make_sac_her,
 }

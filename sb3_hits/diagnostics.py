@@ -30,9 +30,9 @@ SHORTEST_DELTA_T_SHARE = 0.5  # Δt of at most two env steps
 AT_BOUND_SHARE = 0.3  # subgoal coordinates within 2% of the space's bounds
 # An entropy coefficient below this no longer makes the higher level explore.
 COLLAPSED_ENTROPY_COEFFICIENT = 1e-3
-# The critic "expects never to succeed" within this share of the lowest return, -1 / (1 - γ).
+# The critic "expects never to succeed" within this share of its return if the goal is never reached.
 CRITIC_FLOOR_SHARE = 0.8
-# Above this share of the lowest return, a critic of a policy that does not succeed is optimistic.
+# Above this share of the never-reached return, a critic of a policy that does not succeed is optimistic.
 OPTIMISTIC_CRITIC_SHARE = 0.5
 
 
@@ -54,7 +54,9 @@ class HiTSDiagnosis:
     :param subgoal_at_bound_share: share of subgoal coordinates within 2% of the subgoal space's bounds
     :param high_entropy_coefficient: the higher level's SAC entropy coefficient (``None``: not a torch SAC)
     :param high_initial_q: the higher level's critic at the episodes' first observation and its own action
-    :param high_q_floor: the lowest return the higher level's rewards allow, ``-1 / (1 - γ)``
+    :param high_q_floor: the higher level's return if the goal is never reached, at the episodes' mean Δt:
+        ``-(1 + w·Δt/Δt_max) / (1 - γ)`` (w: ``delta_t_cost``)
+    :param high_gamma: the higher level's discount γ
     :param delta_t_max: Δt_max of the model
     :param subgoal_budget: the model's subgoal budget (``None``: none)
     :param max_episode_steps: T
@@ -74,6 +76,7 @@ class HiTSDiagnosis:
     high_entropy_coefficient: float | None
     high_initial_q: float | None
     high_q_floor: float | None
+    high_gamma: float
     delta_t_max: float
     subgoal_budget: int | None
     max_episode_steps: int | None
@@ -206,7 +209,8 @@ def diagnose(
         subgoal_at_bound_share=float(at_bound.mean()),
         high_entropy_coefficient=_high_entropy_coefficient(model),
         high_initial_q=_high_initial_q(model, [record.first_observation for record in records]),
-        high_q_floor=-1.0 / (1.0 - gamma) if model.squashes_high_critic and gamma < 1.0 else None,
+        high_q_floor=_never_reached_return(model, float(delta_ts.mean()), gamma),
+        high_gamma=gamma,
         delta_t_max=float(model.delta_t_max),
         subgoal_budget=model.subgoal_budget,
         max_episode_steps=model.max_episode_steps,
@@ -286,7 +290,8 @@ def findings(diagnosis: HiTSDiagnosis) -> list[str]:
     ):
         messages.append(
             f"The higher level's critic values the episodes' start at {d.high_initial_q:.1f} (the goal about "
-            f"{_decisions_to_goal(d.high_initial_q, d.high_q_floor):.0f} subgoals away), yet these episodes reach it "
+            f"{_decisions_to_goal(d.high_initial_q, d.high_q_floor, d.high_gamma):.0f} subgoals away), yet these "
+            "episodes reach it "
             f"{d.success_rate:.0%} of the time: it is optimistic about a plan that fails, typically from hindsight "
             "goals near the real one. The exploring policy may still succeed: compare diagnose(..., "
             "deterministic=False); more training, or a higher entropy target for the higher level, help it find "
@@ -307,9 +312,23 @@ def findings(diagnosis: HiTSDiagnosis) -> list[str]:
     return messages
 
 
-def _decisions_to_goal(q_value: float, q_floor: float) -> float:
-    """The n with ``-(1 - γⁿ) / (1 - γ) = q_value`` (−1 per subgoal until the goal), for ``q_floor = -1 / (1 - γ)``."""
-    gamma = 1.0 + 1.0 / q_floor
+def _never_reached_return(model: HiTS, mean_delta_t: float, gamma: float) -> float | None:
+    """
+    The higher level's discounted return when no subgoal reaches the goal, each costing ``1 + w·Δt/Δt_max`` at the
+    mean Δt; ``None`` where its critic is not squashed (its rewards can be positive) or γ is 1.
+    """
+    if not model.squashes_high_critic or gamma >= 1.0:
+        return None
+    assert model.delta_t_max is not None
+    cost = 1.0 + model.delta_t_cost * mean_delta_t / model.delta_t_max
+    return -cost / (1.0 - gamma)
+
+
+def _decisions_to_goal(q_value: float, q_floor: float, gamma: float) -> float:
+    """
+    The n with ``q_floor · (1 - γⁿ) = q_value``: subgoals of the same cost until the goal, for ``q_floor`` the
+    return of never reaching it.
+    """
     return float(np.log(1.0 - q_value / q_floor) / np.log(gamma))
 
 

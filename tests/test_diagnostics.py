@@ -63,12 +63,20 @@ def test_a_budget_that_ends_episodes_early_is_found() -> None:
     assert "4 subgoals of the chosen Δt (mean 5.0) cover about 20 steps" in diagnosis.messages[0]
 
 
+def test_the_return_of_never_reaching_the_goal_counts_the_delta_t_cost() -> None:
+    model = StandStillHiTS("MultiInputPolicy", "MomentumGate-v1", delta_t_cost=0.6, seed=0, **SMALL)
+    diagnosis = diagnose(model, gym.make("MomentumGate-v1"), n_episodes=1)
+    # Each subgoal of Δt = 5 of Δt_max = 10 costs 1 + 0.6 · 5 / 10 = 1.3; γ = 0.97: -1.3 / 0.03.
+    assert diagnosis.high_q_floor == pytest.approx(-1.3 / 0.03)
+    assert diagnosis.high_gamma == pytest.approx(0.97)
+
+
 def _diagnosis(**values: Any) -> HiTSDiagnosis:
     defaults: dict[str, Any] = dict(
         episodes=10, success_rate=0.5, mean_episode_length=100.0, budget_ended=0.0, subgoals_per_episode=5.0,
         subgoal_achievement_rate=0.7, mean_delta_t=10.0, longest_delta_t_share=0.1, shortest_delta_t_share=0.1,
         subgoal_at_bound_share=0.0, high_entropy_coefficient=0.1, high_initial_q=-5.0, high_q_floor=-33.3,
-        delta_t_max=30.0, subgoal_budget=None, max_episode_steps=100, deterministic=True,
+        high_gamma=0.97, delta_t_max=30.0, subgoal_budget=None, max_episode_steps=100, deterministic=True,
     )  # fmt: skip
     return HiTSDiagnosis(**{**defaults, **values})
 
