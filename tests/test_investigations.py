@@ -16,6 +16,7 @@ sys.path.insert(0, str(BENCHMARKS / "investigations"))
 sys.path.insert(0, str(BENCHMARKS))
 
 import critic_saturation  # noqa: E402
+import drawbridge_delta_t  # noqa: E402
 import platforms_exploration  # noqa: E402
 import platforms_oracle  # noqa: E402
 
@@ -375,3 +376,17 @@ def test_tennis_engines_racket_speed_and_held_actions() -> None:
     assert statistics["reset_spin_abs_median"] == pytest.approx(float(np.median(drawn)), rel=1e-5)
     assert statistics["fast_spin_share"] == 0.0
     assert statistics["racket_speed_p90"] >= statistics["racket_speed_median"] > 0.0
+
+
+def test_drawbridge_delta_t_reads_the_evaluations(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "run.csv").write_text(
+        "steps,success_rate,mean_return,mean_delta_t\n10000,0.0,-1000.0,76.4\n50000,0.2,-950.0,\n100000,1.0,-700.0,150.6\n"
+    )
+    monkeypatch.setattr(drawbridge_delta_t, "RESULTS", tmp_path)
+    rows = drawbridge_delta_t.evaluations("run")
+    assert drawbridge_delta_t.first_success(rows) == "50,000"
+    # The evaluation at 5e4 has no Δt recorded; none was made at 2e5.
+    assert [drawbridge_delta_t.delta_t_at(rows, steps) for steps in (10_000, 50_000, 100_000, 200_000)] == [
+        "76", "–", "151", "–"
+    ]  # fmt: skip
+    assert drawbridge_delta_t.first_success(rows[:1]) == "never"
