@@ -10,9 +10,10 @@
 #   subgoal_budget    timed subgoals per episode; Δt_max = T / subgoal_budget.
 # A value marked "not tuned" is not given by the paper: it is a sensible choice, not a tuned one.
 # Every entry otherwise runs on HiTS's defaults: the lower level acts deterministically while a subgoal is tested
-# (deterministic_testing: true), the higher level's batches are drawn as stored hindsight copies
-# (high_kwargs.hindsight_sampling: copies; the lower level's: transition), γ 0.99 / 0.97, and the higher
-# critic is squashed to (-∞, 0) unless the env maximises a return. Results tables name the settings of each row.
+# (deterministic_testing: true; the Platforms entries keep it stochastic, see there), the higher level's batches
+# are drawn as stored hindsight copies (high_kwargs.hindsight_sampling: copies; the lower level's: transition),
+# γ 0.99 / 0.97, and the higher critic is squashed to (-∞, 0) unless the env maximises a return. Results tables
+# name the settings of each row.
 # Override any value on the command line, e.g. `-params high.learning_rate:1e-3 batch_size:256`.
 
 # Platforms keeps the lower level stochastic while a subgoal is tested, as the released code did: measured
