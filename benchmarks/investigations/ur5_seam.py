@@ -82,13 +82,14 @@ def main() -> None:
     args = parser.parse_args()
     import gymnasium as gym
     import torch
+    from reproduce import checkpoint_files
 
     import sb3_hits_envs  # noqa: F401
     from sb3_hits import HiTS
 
     torch.set_num_threads(1)
     env = gym.make("UR5Reacher-v1")
-    model = HiTS.load(RESULTS / "checkpoints" / args.run / "model.zip", env=env)
+    model = HiTS.load(checkpoint_files(RESULTS / "checkpoints" / args.run) / "model.zip", env=env)
     goals = feasible_goals(args.episodes, args.seed)
     rows = [run_episode(model, env, goal, 10_000 + index) for index, goal in enumerate(goals)]
     bins = np.digitize(np.abs(goals[:, 0]), BIN_EDGES) - 1
