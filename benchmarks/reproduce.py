@@ -1620,6 +1620,10 @@ def main() -> None:
     with context.Pool(workers, end_with_parent, (os.getpid(),), maxtasksperchild=1) as pool:
         for message in pool.imap_unordered(run_seed, jobs):
             print(message, flush=True)
+        # Let the workers end on their own: the exit's terminate() can wait forever on a pool that replaces each
+        # worker after its task (seen after a run's last seed).
+        pool.close()
+        pool.join()
 
 
 if __name__ == "__main__":
