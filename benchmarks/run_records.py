@@ -79,9 +79,25 @@ def sets_hits_schedule(algo: str, settings: Mapping[str, Any]) -> bool:
     return gradient_steps_set and "subgoal_budget" in settings
 
 
+def sets_hits_copies_draw(algo: str, settings: Mapping[str, Any]) -> bool:
+    """
+    Whether a run's settings fix what defaults version 2 changed for it: HiTS's higher level draws its batches as
+    stored copies since (SB3's draw before). HAC's version 2 changes (γ, penalty, hindsight goals) and SAC+HER's
+    draw are not fixed by any run's settings.
+
+    :param algo: the run's algorithm
+    :param settings: the run's recorded settings
+    """
+    high = settings.get("high_kwargs") or {}
+    return algo == "hits" and (high.get("hindsight_sampling") == "copies" or high.get("stored_copies") is True)
+
+
 # Per defaults version, whether a run's own settings fix all that version changed (``(algo, settings) -> bool``);
 # a version missing here changed what no setting fixes.
-FIXED_BY_SETTINGS: dict[int, Callable[[str, Mapping[str, Any]], bool]] = {3: sets_hits_schedule}
+FIXED_BY_SETTINGS: dict[int, Callable[[str, Mapping[str, Any]], bool]] = {
+    2: sets_hits_copies_draw,
+    3: sets_hits_schedule,
+}
 
 
 def is_current(version: int, algo: str = "", settings: Mapping[str, Any] | None = None) -> bool:

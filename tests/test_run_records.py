@@ -98,8 +98,14 @@ def test_runs_on_an_earlier_version_count_as_current_where_their_settings_fix_th
     assert not run_records.is_current(2, "hits", {"subgoal_budget": 5, "low_kwargs": {"gradient_steps": 1.0}})
     assert not run_records.is_current(2, "hits", {"learner_kwargs": {"gradient_steps": 0.07}})
     assert run_records.is_current(2, "hac", {}) and run_records.is_current(2, "sac", {})
-    # Nothing fixes version 2's changes; a record without settings counts by its version alone.
+    # Version 2 drew HiTS's higher-level batches as stored copies: only a run that asked for them fixes it. HAC's
+    # and SAC+HER's version 2 changes are fixed by nothing; a record without settings counts by its version alone.
     assert not run_records.is_current(1, "hits", paper_entry)
+    for copies in ({"hindsight_sampling": "copies"}, {"stored_copies": True}):
+        assert run_records.is_current(1, "hits", {**paper_entry, "high_kwargs": copies})
+    assert not run_records.is_current(1, "hits", {**paper_entry, "high_kwargs": {"hindsight_sampling": "pair"}})
+    assert not run_records.is_current(1, "hac", {"high_kwargs": {"hindsight_sampling": "copies"}})
+    assert not run_records.is_current(1, "sac", {})
     assert not run_records.is_current(2, "hits", None)
     record = {"algo": "hits", "defaults_version": 2, "settings": paper_entry}
     assert run_records.on_current_defaults(record)
