@@ -66,6 +66,7 @@ from crash_safe import (
     write_pointer,
 )
 from run_records import (
+    as_recorded_json,
     defaults_version_of,
     learner_label,
     merged_command,
@@ -1287,12 +1288,33 @@ def overview_runs(
 
 
 def flagged_runs(env_id: str, runs: Mapping[str, dict[int, Any]]) -> set[str]:
-    """The names of an env's runs with a seed whose record names flags that changed its settings."""
+    """
+    The names of an env's runs with a seed not on the hyperparameter file's settings of today: flags that make
+    settings other than the entry's, an entry that has changed since, env keyword arguments or another file.
+    """
     return {
         name
         for name, seeds in runs.items()
-        if any(settings_flags(run_record(env_id, f"{name}_seed{seed}")) for seed in seeds)
+        if not all(on_entry_settings(run_record(env_id, f"{name}_seed{seed}")) for seed in seeds)
     }
+
+
+def on_entry_settings(record: Mapping[str, Any]) -> bool:
+    """
+    Whether a run ran on its hyperparameter file's entry as it is today: its recorded settings are the entry's
+    (whether given by flags or not); a record without settings counts when it names no flags.
+
+    :param record: the run's JSON record
+    """
+    if record.get("env_kwargs") or record.get("hyperparams"):
+        return False
+    if record.get("settings") is None:
+        return not settings_flags(record)
+    try:
+        entry = load_settings(record["algo"], record["env"], None)
+    except (KeyError, FileNotFoundError, ValueError):
+        return False
+    return as_recorded_json(record["settings"]) == as_recorded_json(entry)
 
 
 def overview() -> None:

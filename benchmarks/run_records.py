@@ -164,12 +164,16 @@ def settings_label(record: Mapping[str, Any], current_settings: Mapping[str, Any
     """
     label = " ".join(settings_flags(record)) or DEFAULT_SETTINGS
     recorded = record.get("settings")
-    if current_settings is not None and recorded is not None and _as_json(recorded) != _as_json(current_settings):
+    if (
+        current_settings is not None
+        and recorded is not None
+        and as_recorded_json(recorded) != as_recorded_json(current_settings)
+    ):
         label += " (the yml entry has changed since)"
     return label
 
 
-def _as_json(value: Any) -> Any:
+def as_recorded_json(value: Any) -> Any:
     """
     A value as its JSON record holds it (tuples become lists, other objects their strings), without the
     ``use_sde`` SB3 writes into the ``policy_kwargs`` it is given (records made before they were copied hold it).

@@ -69,10 +69,17 @@ PlatformsTime-v1:  # not tuned: the values of Platforms-v1
   low_kwargs: {ent_coef: 0.00419, gamma: 0.99}
   high_kwargs: {ent_coef: 1.117, gamma: 0.97}
 
+# Drawbridge runs without the paper's subgoal budget of 5, keeping its Δt_max of 200 and testing penalty of -5.
+# With the budget, a higher level that has not yet seen the goal reached chooses short subgoals (the Δt cost
+# makes them cheaper), and its 5 subgoals end every episode before the bridge opens at step 563: one JAX seed of
+# 3 never succeeded (-847 ± 114 at 5e5). Without it, 3 of 3 JAX seeds succeed from 2e4 steps on
+# (benchmarks/results/Drawbridge-v1/table.md, delta_t_hits.md).
 Drawbridge-v1:
   n_timesteps: !!float 5e5
   policy: MultiInputPolicy
-  subgoal_budget: 5
+  subgoal_budget: null
+  delta_t_max: 200
+  testing_penalty: -5
   delta_t_cost: 2.2555
   learner_kwargs:
     learning_rate: 7.23e-5

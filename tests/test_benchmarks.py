@@ -565,3 +565,14 @@ def test_a_run_whose_settings_fix_the_later_defaults_changes_stays_with_the_curr
     assert list(current) == ["hits-v2-jax"] and list(history) == ["hits-old"]
     _, labels, _ = reproduce.run_labels("MomentumGate-v1", "hits-v2-jax", current["hits-v2-jax"])
     assert labels == "defaults (made on defaults version 2; its settings fix the changes since)"
+
+
+def test_the_overview_draws_runs_whose_settings_are_the_entry_of_today() -> None:
+    entry = reproduce.load_settings("hits", "Drawbridge-v1", None)
+    by_flags = {"algo": "hits", "env": "Drawbridge-v1", "settings": entry, "overrides": ["subgoal_budget=null"]}
+    assert reproduce.on_entry_settings(by_flags)
+    assert not reproduce.on_entry_settings({**by_flags, "settings": {**entry, "subgoal_budget": 5}})
+    assert not reproduce.on_entry_settings({**by_flags, "env_kwargs": {"bridge_opens_at": 400}})
+    # Records from before settings were recorded count when they name no flags.
+    assert reproduce.on_entry_settings({"algo": "hits", "env": "Drawbridge-v1"})
+    assert not reproduce.on_entry_settings({"algo": "hits", "env": "Drawbridge-v1", "overrides": ["tau=0.1"]})
