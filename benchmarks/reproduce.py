@@ -1310,11 +1310,8 @@ def on_entry_settings(record: Mapping[str, Any]) -> bool:
         return False
     if record.get("settings") is None:
         return not settings_flags(record)
-    try:
-        entry = load_settings(record["algo"], record["env"], None)
-    except (KeyError, FileNotFoundError, ValueError):
-        return False
-    return as_recorded_json(record["settings"]) == as_recorded_json(entry)
+    entry = entry_settings_today({**record, "overrides": []})
+    return entry is not None and as_recorded_json(record["settings"]) == as_recorded_json(entry)
 
 
 def overview() -> None:
