@@ -1058,11 +1058,17 @@ def run_labels(env_id: str, name: str, seeds: Mapping[int, Any], compare_entry: 
     learners = dict.fromkeys(learner_label(record) for record in records.values())
     settings = dict.fromkeys(
         settings_label(record, entry_settings_today(record) if compare_entry else None)
+        + (entry_note(record) if compare_entry else "")
         + (version_note(record, run_model_zip(env_id, f"{name}_seed{seed}")) if compare_entry else "")
         for seed, record in records.items()
     )
     command = merged_command({seed: record.get("command", "?") for seed, record in records.items()})
     return ", ".join(learners), "; ".join(settings), command
+
+
+def entry_note(record: Mapping[str, Any]) -> str:
+    """For a run whose flags set what its hyperparameter file's entry holds today, says so (it runs as a new one)."""
+    return " (today's entry)" if settings_flags(record) and on_entry_settings(record) else ""
 
 
 def version_note(record: Mapping[str, Any], model_zip: pathlib.Path | None) -> str:

@@ -408,9 +408,15 @@ def diagnose(args: argparse.Namespace) -> Any:
     from sb3_hits.diagnostics import diagnose as measure
     from sb3_hits.diagnostics import format_diagnosis
     from sb3_hits.hits import HiTS
-    from sb3_hits.zoo.enjoy import load_model
+    from sb3_hits.zoo.enjoy import load_model, saved_algo
 
     path, env_kwargs = _model_path(args)
+    saved = saved_algo(pathlib.Path(path))
+    if saved not in (None, "hits"):
+        raise CliError(
+            f"{path} holds a {saved} model: diagnose measures HiTS models (timed subgoals). Watch it with "
+            f"`sb3-hits enjoy --algo {saved} --env {args.env} --model {path}`."
+        )
     env_kwargs.update(parse_key_values(args.env_kwargs) or {})
     env = gym.make(args.env, **env_kwargs)
     model = load_model("hits", path, env, device=args.device)

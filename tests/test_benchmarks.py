@@ -576,3 +576,7 @@ def test_the_overview_draws_runs_whose_settings_are_the_entry_of_today() -> None
     # Records from before settings were recorded count when they name no flags.
     assert reproduce.on_entry_settings({"algo": "hits", "env": "Drawbridge-v1"})
     assert not reproduce.on_entry_settings({"algo": "hits", "env": "Drawbridge-v1", "overrides": ["tau=0.1"]})
+    # Tables say so of a run whose flags set today's entry, and not of one on the entry without flags.
+    assert reproduce.entry_note(by_flags) == " (today's entry)"
+    assert reproduce.entry_note({**by_flags, "overrides": []}) == ""
+    assert reproduce.entry_note({**by_flags, "settings": {**entry, "subgoal_budget": 5}}) == ""

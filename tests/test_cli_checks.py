@@ -6,7 +6,7 @@ import pathlib
 
 import pytest
 
-from sb3_hits import HiTS
+from sb3_hits import HAC, HiTS
 from sb3_hits.cli import main
 
 
@@ -25,3 +25,13 @@ def test_diagnose_a_saved_model(tmp_path: pathlib.Path, capsys: pytest.CaptureFi
     out = capsys.readouterr().out
     assert "2 episodes of the deterministic policy" in out
     assert "subgoal_budget            3" in out and "- " in out
+
+
+def test_diagnose_refuses_a_hac_model_and_names_the_command_that_runs_it(
+    tmp_path: pathlib.Path, capsys: pytest.CaptureFixture
+) -> None:
+    HAC("MultiInputPolicy", "MomentumGate-v1", seed=0).save(tmp_path / "hac.zip")
+    assert main(["diagnose", "--env", "MomentumGate-v1", "--model", str(tmp_path / "hac.zip")]) == 2
+    error = capsys.readouterr().err
+    assert "holds a hac model: diagnose measures HiTS models" in error
+    assert f"sb3-hits enjoy --algo hac --env MomentumGate-v1 --model {tmp_path / 'hac.zip'}" in error
