@@ -781,7 +781,7 @@ class JaxSAC(SbxSAC):
             (self.ent_coef_state, learning_rate),
         ):
             hyperparams = state.opt_state.hyperparams
-            hyperparams["learning_rate"] = jnp.asarray(rate, dtype=hyperparams["learning_rate"].dtype)
+            hyperparams["learning_rate"] = np.asarray(rate, dtype=hyperparams["learning_rate"].dtype)
 
     def _replay_chunks(self, gradient_steps: int, batch_size: int) -> Iterator[tuple[int, int, SACBatch]]:
         """
@@ -804,8 +804,10 @@ class JaxSAC(SbxSAC):
                 samples.dones.numpy(),
                 discounts.numpy(),
             )
-            chunks = (jnp.asarray(stacked_chunk(array, n_batches, batch_size)) for array in arrays)
-            yield first, n_batches, SACBatch(*chunks)
+            # NumPy arrays go to the jitted call as they are: its C++ dispatch moves them, where jnp.asarray would
+            # dispatch a conversion per array from Python.
+            chunks = [stacked_chunk(array, n_batches, batch_size) for array in arrays]
+            yield first, n_batches, SACBatch(*cast(list[jax.Array], chunks))
 
 
 def stacked_chunk(array: np.ndarray, n_batches: int, batch_size: int) -> np.ndarray:

@@ -17,6 +17,7 @@ sys.path.insert(0, str(BENCHMARKS))
 
 import critic_saturation  # noqa: E402
 import drawbridge_delta_t  # noqa: E402
+import drawbridge_hac_budget  # noqa: E402
 import platforms_exploration  # noqa: E402
 import platforms_oracle  # noqa: E402
 
@@ -390,3 +391,36 @@ def test_drawbridge_delta_t_reads_the_evaluations(tmp_path: pathlib.Path, monkey
         "76", "–", "151", "–"
     ]  # fmt: skip
     assert drawbridge_delta_t.first_success(rows[:1]) == "never"
+
+
+class _SailsAtOnce:
+    """A scripted stand-in for a HAC model: full sails from the start, a new top-level subgoal every 100 steps."""
+
+    subgoal_budget = 5
+
+    def predict(self, observation: Any, state: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        steps = 0 if state is None else state[2] + 1
+        counts = np.array([[steps % 100, steps // 100]])
+        return np.array([1.0], dtype=np.float32), (None, counts, steps)
+
+    def budget_exhausted(self, state: Any) -> np.ndarray:
+        return state[1][:, 1] >= self.subgoal_budget
+
+
+def test_drawbridge_hac_budget_follows_an_episode_past_its_budget() -> None:
+    import gymnasium as gym
+
+    import sb3_hits_envs  # noqa: F401
+
+    env = gym.make("Drawbridge-v1")
+    episode = drawbridge_hac_budget.run_episode(_SailsAtOnce(), env, seed=0, max_steps=1000)
+    # Unfurling at once pins the ship at the bridge (4.3) until it opens and reaches the goal with a return of
+    # −853 (SPEC: "unfurl at once" ≈ −853): the goal at step 854, past the budget that ended at step 500.
+    assert episode.subgoal_lengths[:8] == [100] * 8
+    assert episode.budget_end_step == 500
+    assert episode.position_at_budget_end == pytest.approx(4.3, abs=0.01)
+    assert episode.goal_step == 854
+    assert drawbridge_hac_budget.evaluated_return(episode, 1000) == -1000
+    within_budget = drawbridge_hac_budget.Episode(budget_end_step=900, goal_step=854)
+    assert drawbridge_hac_budget.evaluated_return(within_budget, 1000) == -853
+    assert drawbridge_hac_budget.evaluated_return(drawbridge_hac_budget.Episode(), 1000) == -1000
