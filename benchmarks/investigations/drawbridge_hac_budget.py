@@ -85,9 +85,7 @@ def describe(run: str, episodes: list[Episode], time_limit: int) -> str:
     successes, evaluations = successful_evaluations(run)
     first = episodes[0]
     budget_ends = [episode.budget_end_step for episode in episodes if episode.budget_end_step is not None]
-    positions = [
-        episode.position_at_budget_end for episode in episodes if episode.position_at_budget_end is not None
-    ]
+    positions = [episode.position_at_budget_end for episode in episodes if episode.position_at_budget_end is not None]
     goal_steps = [episode.goal_step for episode in episodes if episode.goal_step is not None]
     returns = [evaluated_return(episode, time_limit) for episode in episodes]
     return (
