@@ -1097,7 +1097,9 @@ def table_row(
     :param metric: ``success_rate`` or ``mean_return``
     :param compare_entry: see :func:`run_labels`
     """
-    steps, mean, std = mean_curve(seeds, metric)
+    finished = finished_seeds(env_id, name, seeds)
+    steps, mean, std = mean_curve(finished, metric)
+    over = f" ({len(finished)} finished seeds)" if len(finished) < len(seeds) else ""
     reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
     first = ", ".join(first_success(rows) for rows in seeds.values())
     per_1e5 = ", ".join(f"{rows[-1]['wall_seconds'] / rows[-1]['steps'] * 1e5 / 60:.1f}" for rows in seeds.values())
@@ -1111,7 +1113,7 @@ def table_row(
     learners, settings, command = run_labels(env_id, name, seeds, compare_entry)
     return (
         f"| {name} | {learners} | {settings} | {len(seeds)} | {reached} | {first} "
-        f"| {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,} | {recent} | {paper} | {per_1e5} min | {original} "
+        f"| {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,}{over} | {recent} | {paper} | {per_1e5} min | {original} "
         f"| `{command}` |"
     )
 
@@ -1153,8 +1155,9 @@ def report(env_id: str) -> None:
     figure, axis = plt.subplots(figsize=(6.5, 4))
     for section, style, note in ((current, "-", ""), (history, "--", ", earlier defaults")):
         for name, seeds in sorted(section.items()):
-            steps, mean, std = mean_curve(seeds, metric)
-            (line,) = axis.plot(steps, mean, ls=style, label=f"{name} ({len(seeds)} seeds{note})")
+            finished = finished_seeds(env_id, name, seeds)
+            steps, mean, std = mean_curve(finished, metric)
+            (line,) = axis.plot(steps, mean, ls=style, label=f"{name} ({len(finished)} seeds{note})")
             axis.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2 if not note else 0.08)
     table = [
         f"# {env_id}: {metric.replace('_', ' ')} of the deterministic policies",
@@ -1261,6 +1264,23 @@ def mean_curve(seeds: Mapping[Any, list[dict[str, float]]], metric: str) -> tupl
         raise ValueError("These runs share no evaluation step: their evaluation schedules differ.")
     values = np.array([[run[step] for step in steps] for run in by_step])
     return steps, values.mean(axis=0), values.std(axis=0)
+
+
+def finished_seeds(env_id: str, name: str, seeds: Mapping[int, list[dict[str, float]]]) -> dict[int, Any]:
+    """
+    The seeds a run's mean is taken over: those that reached their target steps once one has (a seed still
+    training would cut the mean short at its last evaluation), else all of them.
+
+    :param env_id: the env
+    :param name: the run's name without seed
+    :param seeds: ``{seed: evaluation rows}``
+    """
+    finished = {
+        seed: rows
+        for seed, rows in seeds.items()
+        if int(rows[-1]["steps"]) >= int(run_record(env_id, f"{name}_seed{seed}").get("steps", np.inf))
+    }
+    return finished or dict(seeds)
 
 
 def overview_runs(
@@ -1373,8 +1393,9 @@ def draw_overview_panel(
         # Earlier defaults are dashed; an algorithm's further runs get darker, then lighter shades of its colour.
         color = shade(OVERVIEW_ALGOS[algo], lines_of_algo.get(algo, 0))
         lines_of_algo[algo] = lines_of_algo.get(algo, 0) + 1
-        steps, mean, std = mean_curve(seeds, metric)
-        label = f"{name} ({len(seeds)}{'' if on_current else ', earlier defaults'})"
+        finished = finished_seeds(env_id, name, seeds)
+        steps, mean, std = mean_curve(finished, metric)
+        label = f"{name} ({len(finished)}{'' if on_current else ', earlier defaults'})"
         axis.plot(steps, mean, color=color, ls="-" if on_current else "--", label=label)
         axis.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15 if on_current else 0.06)
     for algo, value in paper_values.items():

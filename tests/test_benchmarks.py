@@ -580,3 +580,24 @@ def test_the_overview_draws_runs_whose_settings_are_the_entry_of_today() -> None
     assert reproduce.entry_note(by_flags) == " (today's entry)"
     assert reproduce.entry_note({**by_flags, "overrides": []}) == ""
     assert reproduce.entry_note({**by_flags, "settings": {**entry, "subgoal_budget": 5}}) == ""
+
+
+def test_a_table_row_takes_its_mean_over_the_finished_seeds_while_another_trains(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    folder = tmp_path / "MomentumGate-v1"
+    folder.mkdir()
+    record = {"algo": "hits", "env": "MomentumGate-v1", "steps": 3000, "eval_every": 1000, "eval_episodes": 1}
+    write_run(folder, "hits-t_seed0", {**record, "seed": 0}, [0.0, 1.0, 1.0])
+    write_run(folder, "hits-t_seed1", {**record, "seed": 1}, [0.0, 0.0, 0.5])
+    write_run(folder, "hits-t_seed2", {**record, "seed": 2}, [0.0])  # still training
+    seeds = reproduce.read_runs("MomentumGate-v1")["hits-t"]
+    assert sorted(reproduce.finished_seeds("MomentumGate-v1", "hits-t", seeds)) == [0, 1]
+    row = reproduce.table_row("MomentumGate-v1", "hits-t", seeds, "success_rate", compare_entry=False)
+    # Seeds 0 and 1 at 3000 steps: (1.0 + 0.5) / 2 ± 0.25; seed 2's single evaluation stays in its own columns.
+    assert "| 0.750 ± 0.250 at 3,000 (2 finished seeds) |" in row
+    assert "| 3,000, 3,000, 1,000 |" in row
+    # Before any seed has finished, the mean is over all of them at their last common evaluation.
+    early = {seed: rows[:1] for seed, rows in seeds.items()}
+    assert "| 0.000 ± 0.000 at 1,000 |" in reproduce.table_row("MomentumGate-v1", "hits-t", early, "success_rate")

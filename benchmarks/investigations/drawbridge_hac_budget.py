@@ -121,9 +121,9 @@ def main() -> None:
     lines = [
         "# Drawbridge-v1: where HAC's subgoal budget ends its evaluation episodes",
         "",
-        f"Each run's final checkpoint on its {args.episodes} evaluation episodes (deterministic, seeds from "
-        f"{EVALUATION_SEED}), run past the budget of 5 subgoals to see where the policy would go. The bridge is",
-        f"passable from step {BRIDGE_PASSABLE_STEP}; the bridge stands at position 4.3 of 10 and the goal at 8.5.",
+        f"Each run's final checkpoint on its {args.episodes} evaluation episodes (deterministic, seeds from",
+        f"{EVALUATION_SEED}), run past the budget of 5 subgoals to see where the policy would go. The bridge stands at",
+        f"position 4.3 of 10 and is passable from step {BRIDGE_PASSABLE_STEP}; the goal is at 8.5.",
         f"`python benchmarks/investigations/drawbridge_hac_budget.py --runs {' '.join(args.runs)}`",
         "",
         "| run | evaluations with a success | final: evaluated return | steps per subgoal (first episode) "
