@@ -1113,8 +1113,8 @@ def table_row(
     learners, settings, command = run_labels(env_id, name, seeds, compare_entry)
     return (
         f"| {name} | {learners} | {settings} | {len(seeds)} | {reached} | {first} "
-        f"| {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,}{over} | {recent} | {paper} | {per_1e5} min | {original} "
-        f"| `{command}` |"
+        f"| {mean[-1]:.3f} ± {std[-1]:.3f} at {int(steps[-1]):,}{over} | {recent} | {paper} | {per_1e5} min "
+        f"| {original} | `{command}` |"
     )
 
 
