@@ -379,6 +379,15 @@ def test_shades_of_an_algorithms_colour() -> None:
     assert reproduce.shade("#ff0000", 3) == (1.0, 0.0, 0.0)
 
 
+@pytest.fixture
+def results_folder(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> pathlib.Path:
+    """An empty results folder for MomentumGate-v1, where ``reproduce`` reads and writes runs."""
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    folder = tmp_path / "MomentumGate-v1"
+    folder.mkdir()
+    return folder
+
+
 def write_run(folder: pathlib.Path, run: str, record: dict[str, Any], successes: list[float]) -> None:
     """A run's CSV (evaluations at 1000, 2000, ... steps, 60 s per 1000) and JSON record."""
     rows = "".join(f"{1000 * (k + 1)},{value},-1.0,{60.0 * (k + 1)}\n" for k, value in enumerate(successes))
@@ -387,11 +396,9 @@ def write_run(folder: pathlib.Path, run: str, record: dict[str, Any], successes:
 
 
 def test_the_table_puts_runs_on_earlier_defaults_in_a_history_section_naming_learner_settings_and_command(
-    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+    results_folder: pathlib.Path,
 ) -> None:
-    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
-    folder = tmp_path / "MomentumGate-v1"
-    folder.mkdir()
+    folder = results_folder
     settings = reproduce.load_settings("hits", "MomentumGate-v1")
     base = {"algo": "hits", "env": "MomentumGate-v1", "steps": 2000, "eval_every": 1000, "eval_episodes": 1}
     for seed in (0, 1):
@@ -429,11 +436,9 @@ def test_the_table_puts_runs_on_earlier_defaults_in_a_history_section_naming_lea
 
 
 def test_learner_comparison_groups_runs_by_recorded_learner_over_their_shared_steps(
-    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+    results_folder: pathlib.Path,
 ) -> None:
-    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
-    folder = tmp_path / "MomentumGate-v1"
-    folder.mkdir()
+    folder = results_folder
     runs = {  # name: (learner, overrides, success rates at 1k, 2k, 3k)
         "hits_seed0": ("FastSAC", [], [0.0, 0.5, 1.0]),
         "hits_seed1": ("FastSAC", [], [0.5, 0.5]),
@@ -583,11 +588,9 @@ def test_the_overview_draws_runs_whose_settings_are_the_entry_of_today() -> None
 
 
 def test_a_table_row_takes_its_mean_over_the_finished_seeds_while_another_trains(
-    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+    results_folder: pathlib.Path,
 ) -> None:
-    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
-    folder = tmp_path / "MomentumGate-v1"
-    folder.mkdir()
+    folder = results_folder
     record = {"algo": "hits", "env": "MomentumGate-v1", "steps": 3000, "eval_every": 1000, "eval_episodes": 1}
     write_run(folder, "hits-t_seed0", {**record, "seed": 0}, [0.0, 1.0, 1.0])
     write_run(folder, "hits-t_seed1", {**record, "seed": 1}, [0.0, 0.0, 0.5])
