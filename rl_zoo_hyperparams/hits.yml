@@ -178,10 +178,16 @@ AntFourRooms-v1:
 #   sb3-hits tune --algo hits --env BallInCup-v1 -n 100000 --n-trials 12 --max-total-trials 24 --n-seeds 3
 #     --n-evaluations 5 --eval-episodes 5 --objective-range 1 100000 --pruner median --n-startup-trials 6
 #     --storage ballincup_hits.log --study-name hits-BallInCup-v1 -params learner:jax
+# No subgoal budget: a budget of 20 ended the evaluation episodes after 20 subgoals of mean Δt ≈ 27, about 545 of
+# the 1000 steps, and so capped the return. Seed 0 at 3e5 on the JAX learner (benchmarks/results/BallInCup-v1/):
+# with the budget 209 (mean 181 over the evaluations from 1.5e5, best 316); without it, Δt_max 50 and penalty -20
+# kept, 559 (mean 540, best 854). One seed each.
 BallInCup-v1:
   n_timesteps: !!float 3e5
   policy: MultiInputPolicy
-  subgoal_budget: 20
+  subgoal_budget: null
+  delta_t_max: 50
+  testing_penalty: -20
   high_reward: return
   subgoal_cost: 1.0
   learner_kwargs:
