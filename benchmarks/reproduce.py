@@ -1097,8 +1097,7 @@ def table_row(
     :param metric: ``success_rate`` or ``mean_return``
     :param compare_entry: see :func:`run_labels`
     """
-    finished = finished_seeds(env_id, name, seeds)
-    steps, mean, std = mean_curve(finished, metric)
+    finished, steps, mean, std = finished_mean_curve(env_id, name, seeds, metric)
     over = f" ({len(finished)} finished seeds)" if len(finished) < len(seeds) else ""
     reached = ", ".join(f"{int(rows[-1]['steps']):,}" for rows in seeds.values())
     first = ", ".join(first_success(rows) for rows in seeds.values())
@@ -1155,8 +1154,7 @@ def report(env_id: str) -> None:
     figure, axis = plt.subplots(figsize=(6.5, 4))
     for section, style, note in ((current, "-", ""), (history, "--", ", earlier defaults")):
         for name, seeds in sorted(section.items()):
-            finished = finished_seeds(env_id, name, seeds)
-            steps, mean, std = mean_curve(finished, metric)
+            finished, steps, mean, std = finished_mean_curve(env_id, name, seeds, metric)
             (line,) = axis.plot(steps, mean, ls=style, label=f"{name} ({len(finished)} seeds{note})")
             axis.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2 if not note else 0.08)
     table = [
@@ -1283,6 +1281,22 @@ def finished_seeds(env_id: str, name: str, seeds: Mapping[int, list[dict[str, fl
     return finished or dict(seeds)
 
 
+def finished_mean_curve(
+    env_id: str, name: str, seeds: Mapping[int, list[dict[str, float]]], metric: str
+) -> tuple[dict[int, Any], np.ndarray, np.ndarray, np.ndarray]:
+    """
+    A run's mean curve as tables and plots show it: :func:`mean_curve` over its :func:`finished_seeds`.
+
+    :param env_id: the env
+    :param name: the run's name without seed
+    :param seeds: ``{seed: evaluation rows}``
+    :param metric: ``success_rate`` or ``mean_return``
+    :return: the seeds the mean is over, steps, mean, std
+    """
+    finished = finished_seeds(env_id, name, seeds)
+    return (finished, *mean_curve(finished, metric))
+
+
 def overview_runs(
     env_id: str,
     current: Mapping[str, dict[int, list[dict[str, float]]]],
@@ -1393,8 +1407,7 @@ def draw_overview_panel(
         # Earlier defaults are dashed; an algorithm's further runs get darker, then lighter shades of its colour.
         color = shade(OVERVIEW_ALGOS[algo], lines_of_algo.get(algo, 0))
         lines_of_algo[algo] = lines_of_algo.get(algo, 0) + 1
-        finished = finished_seeds(env_id, name, seeds)
-        steps, mean, std = mean_curve(finished, metric)
+        finished, steps, mean, std = finished_mean_curve(env_id, name, seeds, metric)
         label = f"{name} ({len(finished)}{'' if on_current else ', earlier defaults'})"
         axis.plot(steps, mean, color=color, ls="-" if on_current else "--", label=label)
         axis.fill_between(steps, mean - std, mean + std, color=color, alpha=0.15 if on_current else 0.06)

@@ -597,6 +597,9 @@ def test_a_table_row_takes_its_mean_over_the_finished_seeds_while_another_trains
     write_run(folder, "hits-t_seed2", {**record, "seed": 2}, [0.0])  # still training
     seeds = reproduce.read_runs("MomentumGate-v1")["hits-t"]
     assert sorted(reproduce.finished_seeds("MomentumGate-v1", "hits-t", seeds)) == [0, 1]
+    finished, steps, mean, std = reproduce.finished_mean_curve("MomentumGate-v1", "hits-t", seeds, "success_rate")
+    assert sorted(finished) == [0, 1] and steps.tolist() == [1000, 2000, 3000]
+    assert mean.tolist() == [0.0, 0.5, 0.75] and std.tolist() == [0.0, 0.5, 0.25]
     row = reproduce.table_row("MomentumGate-v1", "hits-t", seeds, "success_rate", compare_entry=False)
     # Seeds 0 and 1 at 3000 steps: (1.0 + 0.5) / 2 ± 0.25; seed 2's single evaluation stays in its own columns.
     assert "| 0.750 ± 0.250 at 3,000 (2 finished seeds) |" in row
