@@ -322,7 +322,33 @@ def buffer_memory(env_id: str, buffer_size: int) -> dict[str, Any]:
         "levels": levels,
         "rss_before_mb": rss_start,
         "peak_rss_mb": peak,
+        "checkpoints": buffer_checkpoints(model, buffer_size),
     }
+
+
+def buffer_checkpoints(model: Any, buffer_size: int) -> list[dict[str, Any]]:
+    """
+    Size and seconds of ``save_replay_buffer`` / ``load_replay_buffer`` with a fifth of the buffers written (as a
+    checkpoint a fifth into a run) and with them full.
+    """
+    import tempfile
+
+    results = []
+    for label, stored in (("a fifth written", buffer_size // 5), ("full", buffer_size)):
+        for learner in model.levels:
+            learner.replay_buffer.pos, learner.replay_buffer.full = stored % buffer_size, stored == buffer_size
+        with tempfile.TemporaryDirectory() as folder:
+            path = pathlib.Path(folder) / "buffers.pkl"
+            start = time.perf_counter()
+            model.save_replay_buffer(path)
+            saved = time.perf_counter()
+            model.load_replay_buffer(path)
+            loaded = time.perf_counter()
+            size = path.stat().st_size
+        results.append(
+            {"buffers": label, "stored": stored, "gib": size / 2**30, "save_s": saved - start, "load_s": loaded - saved}
+        )
+    return results
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -619,6 +645,17 @@ def report_memory(env_id: str, buffer_size: int) -> None:
         "",
         f"Peak RSS of the process: {result['peak_rss_mb'] / 1024:.2f} GiB (interpreter, torch and env before the "
         f"buffers: {result['rss_before_mb'] / 1024:.2f} GiB).",
+        "",
+        "Checkpoints (`save_replay_buffer`, both levels in one file; a buffer that is not full pickles its written "
+        "rows only):",
+        "",
+        "| buffers | transitions stored per level | file GiB | save s | load s |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {entry['buffers']} | {entry['stored']:,} | {entry['gib']:.2f} | {entry['save_s']:.1f} "
+            f"| {entry['load_s']:.1f} |"
+            for entry in result["checkpoints"]
+        ),
         "",
     ]
     (RESULTS / "memory.md").write_text("\n".join(lines))

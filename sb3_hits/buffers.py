@@ -301,9 +301,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         state["goal_reward_fn"] = None
         state["subgoal_achieved_fn"] = None
         state["hindsight_goal_filter"] = None
+        if not self.full:
+            _store_written_rows(state, self.buffer_size, self.pos)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        _restore_unwritten_rows(state)
         # Buffers pickled before these options existed sampled with them off: a resumed run keeps doing so.
         if "hindsight_sampling" not in state:
             pairs, copies = state.pop("future_pairs", False), state.pop("stored_copies", False)
@@ -765,3 +768,65 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
                 last = cache[-1]
                 cache[-1] = (*last[:4], True, True, *last[6:])
                 self._flush_cache(env_index)
+
+
+# Pickled buffers that are not full keep only their written rows, under these keys.
+_STORED_ROWS_KEY = "_stored_rows"
+_UNWRITTEN_ROW_KEY = "_unwritten_row"
+
+
+def _store_written_rows(state: dict[str, Any], buffer_size: int, pos: int) -> None:
+    """
+    Cut every per-row array of a buffer's pickled state (observation dicts included) to its ``pos`` written rows,
+    keeping one unwritten row of each to refill the rest: a run checkpointed early in a 2e7-transition buffer then
+    writes what it stored, not the whole allocation.
+
+    :param state: the state :meth:`HierarchicalReplayBuffer.__getstate__` returns, changed in place
+    :param buffer_size: rows per array
+    :param pos: rows written so far (the buffer is not full)
+    """
+    unwritten_rows: dict[str, Any] = {}
+    for key, value in state.items():
+        if isinstance(value, np.ndarray) and value.ndim > 0 and len(value) == buffer_size:
+            state[key], unwritten_rows[key] = value[:pos], value[pos].copy()
+        elif (
+            isinstance(value, dict)
+            and value
+            and all(
+                isinstance(array, np.ndarray) and array.ndim > 0 and len(array) == buffer_size
+                for array in value.values()
+            )
+        ):
+            state[key] = {name: array[:pos] for name, array in value.items()}
+            unwritten_rows[key] = {name: array[pos].copy() for name, array in value.items()}
+    state[_STORED_ROWS_KEY] = pos
+    state[_UNWRITTEN_ROW_KEY] = unwritten_rows
+
+
+def _restore_unwritten_rows(state: dict[str, Any]) -> None:
+    """
+    Undo :func:`_store_written_rows`: every cut array gets its ``buffer_size`` rows back, the unwritten ones equal
+    to the kept unwritten row (zero rows stay untouched pages, as in a new buffer).
+
+    :param state: a pickled buffer's state, changed in place (states without cut arrays are left as they are)
+    """
+    if _STORED_ROWS_KEY not in state:
+        return
+    state.pop(_STORED_ROWS_KEY)
+    buffer_size = state["buffer_size"]
+    for key, unwritten in state.pop(_UNWRITTEN_ROW_KEY).items():
+        if key not in state:
+            continue
+        if isinstance(unwritten, dict):
+            state[key] = {name: _refilled(state[key][name], row, buffer_size) for name, row in unwritten.items()}
+        else:
+            state[key] = _refilled(state[key], unwritten, buffer_size)
+
+
+def _refilled(written: np.ndarray, unwritten_row: np.ndarray, buffer_size: int) -> np.ndarray:
+    """``written`` followed by copies of ``unwritten_row`` up to ``buffer_size`` rows."""
+    array = np.zeros((buffer_size, *written.shape[1:]), dtype=written.dtype)
+    array[: len(written)] = written
+    if np.any(unwritten_row):
+        array[len(written) :] = unwritten_row
+    return array

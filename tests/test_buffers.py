@@ -500,3 +500,48 @@ def test_copies_with_a_goal_filter_count_and_draw_only_accepted_goals():
     # Entries: 6 transitions + 6 copies; 6 of 12 carry a hindsight goal, 4 of them goal 2.0 (from 0, 1, 2, 3).
     assert abs(len(new_goals) / 4000 - 6 / 12) < 0.03
     assert abs(np.mean(new_goals == 2.0) - 4 / 6) < 0.04
+
+
+def pickled_buffer_arrays(buffer: HierarchicalReplayBuffer) -> dict[str, np.ndarray]:
+    """Every array of a buffer, observation dicts flattened to ``observations.<key>``."""
+    arrays = {}
+    for name, value in vars(buffer).items():
+        if isinstance(value, np.ndarray):
+            arrays[name] = value
+        elif isinstance(value, dict) and value and all(isinstance(item, np.ndarray) for item in value.values()):
+            arrays.update({f"{name}.{key}": item for key, item in value.items()})
+    return arrays
+
+
+def test_a_pickled_buffer_that_is_not_full_stores_its_written_rows_and_loads_back_the_same():
+    import pickle
+
+    buffer = make_timed_buffer()
+    add_segment(buffer, np.array([0.2, 0.5, 0.9]))
+    add_segment(buffer, np.array([0.1, 0.3]))
+    assert buffer.pos == 5 and not buffer.full
+    data = pickle.dumps(buffer)
+    restored = pickle.loads(data)
+    original, loaded = pickled_buffer_arrays(buffer), pickled_buffer_arrays(restored)
+    assert original.keys() == loaded.keys()
+    for name in original:
+        np.testing.assert_array_equal(loaded[name], original[name], err_msg=name)
+        assert loaded[name].dtype == original[name].dtype, name
+    # The unwritten rows come back as a new buffer has them: goal_source starts as True, the rest as zeros.
+    assert restored.goal_source[5:].all() and not restored.observations["observation"][5:].any()
+    # 5 of the 100 rows of each per-row array are stored.
+    state = buffer.__getstate__()
+    assert state["goal_source"].shape == (5, 1) and state["observations"]["observation"].shape == (5, 1, 1)
+    assert state["_current_ep_start"].shape == (1,)
+    for _ in range(19):
+        add_segment(buffer, np.array([0.2, 0.5, 0.9, 0.4, 0.6]))
+    assert buffer.full and len(pickle.dumps(buffer)) > len(data) + 95 * 40  # ≥ 40 bytes per row in its arrays
+    # A full buffer pickles every row, and loads back the same.
+    refilled = pickle.loads(pickle.dumps(buffer))
+    for name, array in pickled_buffer_arrays(buffer).items():
+        np.testing.assert_array_equal(pickled_buffer_arrays(refilled)[name], array, err_msg=name)
+    # A restored buffer goes on storing and sampling where it stopped.
+    restored.subgoal_achieved_fn = achieved_within  # a hierarchy attaches it again after loading
+    add_segment(restored, np.array([0.4, 0.9]))
+    assert restored.pos == 7 and restored.ep_length[5:7, 0].tolist() == [2, 2]
+    assert restored.sample(8).observations["observation"].shape == (8, 1)
