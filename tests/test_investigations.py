@@ -17,7 +17,7 @@ sys.path.insert(0, str(BENCHMARKS))
 
 import critic_saturation  # noqa: E402
 import drawbridge_delta_t  # noqa: E402
-import drawbridge_hac_budget  # noqa: E402
+import hac_budget  # noqa: E402
 import platforms_exploration  # noqa: E402
 import platforms_oracle  # noqa: E402
 
@@ -407,20 +407,27 @@ class _SailsAtOnce:
         return state[1][:, 1] >= self.subgoal_budget
 
 
-def test_drawbridge_hac_budget_follows_an_episode_past_its_budget() -> None:
+def test_hac_budget_follows_an_episode_past_its_budget() -> None:
     import gymnasium as gym
 
     import sb3_hits_envs  # noqa: F401
 
     env = gym.make("Drawbridge-v1")
-    episode = drawbridge_hac_budget.run_episode(_SailsAtOnce(), env, seed=0, max_steps=1000)
+    episode = hac_budget.run_episode(_SailsAtOnce(), env, seed=0, max_steps=1000)
     # Unfurling at once pins the ship at the bridge (4.3) until it opens and reaches the goal with a return of
     # −853 (SPEC: "unfurl at once" ≈ −853): the goal at step 854, past the budget that ended at step 500.
     assert episode.subgoal_lengths[:8] == [100] * 8
     assert episode.budget_end_step == 500
-    assert episode.position_at_budget_end == pytest.approx(4.3, abs=0.01)
-    assert episode.goal_step == 854
-    assert drawbridge_hac_budget.evaluated_return(episode, 1000) == -1000
-    within_budget = drawbridge_hac_budget.Episode(budget_end_step=900, goal_step=854)
-    assert drawbridge_hac_budget.evaluated_return(within_budget, 1000) == -853
-    assert drawbridge_hac_budget.evaluated_return(drawbridge_hac_budget.Episode(), 1000) == -1000
+    assert episode.state_at_budget_end == pytest.approx(4.3, abs=0.01)
+    assert episode.goal_step == 854 and not episode.reached_within_budget
+    assert hac_budget.evaluated_return(episode, 1000) == -1000
+    within_budget = hac_budget.Episode(budget_end_step=900, goal_step=854)
+    assert within_budget.reached_within_budget and hac_budget.evaluated_return(within_budget, 1000) == -853
+    assert hac_budget.evaluated_return(hac_budget.Episode(), 1000) == -1000
+
+
+def test_hac_budget_reads_the_pendulum_angle_from_upright() -> None:
+    # [cos θ, sin θ, θ̇]: upright is 0°, hanging 180°, a quarter turn either way 90°.
+    for angle, degrees in ((0.0, 0.0), (np.pi, 180.0), (-np.pi / 2, 90.0), (np.pi / 3, 60.0)):
+        observation = {"observation": np.array([np.cos(angle), np.sin(angle), 0.0], dtype=np.float32)}
+        assert hac_budget.pendulum_angle(observation) == pytest.approx(degrees, abs=1e-4)
