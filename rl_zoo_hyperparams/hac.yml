@@ -139,6 +139,9 @@ UR5Reacher-v1:
     - {ent_coef: 0.02822}
     - {ent_coef: 0.4880}
 
+# The plain critic gradient (squashed_critic_loss: mse): with the matching one 2 of 5 seeds (1 and 3) never
+# succeeded to 1.5e5 steps (1.00, 0.00, 0.70, 0.00, 1.00 on the JAX learner), their higher level asking for subgoals
+# the hanging pole reaches at once (benchmarks/results/PendulumHAC-v1/budget_hac.md); with the plain one both succeed.
 PendulumHAC-v1:
   n_timesteps: !!float 1.5e5
   policy: MultiInputPolicy
@@ -152,6 +155,7 @@ PendulumHAC-v1:
     batch_size: 256
     gradient_steps: 1.0
     learning_starts: 5000  # not given
+    squashed_critic_loss: mse
     policy_kwargs: {net_arch: [32, 32]}
   level_kwargs:
     - {ent_coef: 9.59e-5, goal_selection_strategy: episode, hindsight_sampling: transition}
