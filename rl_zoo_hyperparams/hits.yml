@@ -172,12 +172,12 @@ AntFourRooms-v1:
 
 # Return objective: the higher level is rewarded with the segment's env return ("return" form) and its
 # hindsight goals are off (the task's goal never changes, and relabeled rewards assume -1 per step).
-# Not tuned: the released code has no Ball-in-cup configuration. The search to run (docs/guide/tuning.md), two
-# workers on one study (each: 12 trials of 3 seeds × 1e5 steps, the objective the mean return over 5 evaluations
-# of 5 episodes; about 3 h on the JAX learner at 5.3 min per 1e5 steps):
+# Not tuned: the released code has no Ball-in-cup configuration. The search (docs/guide/tuning.md; run again, it
+# resumes), two workers on one study (each: 12 trials of 3 seeds × 1e5 steps, the objective the mean return over 5
+# evaluations of 5 episodes; about 3 h on the JAX learner at 5.3 min per 1e5 steps):
 #   sb3-hits tune --algo hits --env BallInCup-v1 -n 100000 --n-trials 12 --max-total-trials 24 --n-seeds 3
 #     --n-evaluations 5 --eval-episodes 5 --objective-range 1 100000 --pruner median --n-startup-trials 6
-#     --storage ballincup_hits.log --study-name hits-BallInCup-v1 -params learner:jax
+#     --storage benchmarks/results/BallInCup-v1/tune_hits.db --study-name hits-BallInCup-v1 -params learner:jax
 # No subgoal budget: a budget of 20 ended the evaluation episodes after 20 subgoals of mean Δt ≈ 27, about 545 of
 # the 1000 steps, and so capped the return. Seed 0 at 3e5 on the JAX learner (benchmarks/results/BallInCup-v1/):
 # with the budget 209 (mean 181 over the evaluations from 1.5e5, best 316); without it, Δt_max 50 and penalty -20

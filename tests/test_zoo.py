@@ -241,6 +241,29 @@ def test_storages(tmp_path: pathlib.Path) -> None:
         open_storage("nosuchdb://user@localhost/db")
 
 
+def test_a_trial_whose_worker_died_is_failed_and_its_parameters_run_again(tmp_path: pathlib.Path) -> None:
+    import time
+
+    import optuna
+    from optuna.distributions import FloatDistribution
+    from optuna.storages import RetryHeartbeatStaleTrialCallback
+    from optuna.trial import TrialState
+
+    storage = open_storage(str(tmp_path / "study.db"), stale_trial_seconds=1)
+    study = optuna.create_study(storage=storage, study_name="resumed", direction="maximize")
+    # A worker started a trial, wrote one heartbeat and was killed.
+    dead = study.ask({"learning_rate": FloatDistribution(1e-4, 1e-2, log=True)})
+    storage.record_heartbeat(dead._trial_id)
+    time.sleep(2.5)  # the storage keeps heartbeats to the second
+    # The same command run again: its first trial fails the dead one and runs its parameters.
+    seen: list[float] = []
+    study.optimize(lambda trial: seen.append(trial.suggest_float("learning_rate", 1e-4, 1e-2, log=True)) or 1.0, 1)
+    states = [trial.state for trial in study.trials]
+    assert states == [TrialState.FAIL, TrialState.COMPLETE]
+    assert seen == [dead.params["learning_rate"]]
+    assert RetryHeartbeatStaleTrialCallback.retried_trial_number(study.trials[1]) == dead.number
+
+
 @pytest.mark.slow
 def test_two_tune_workers_share_one_study(tmp_path: pathlib.Path) -> None:
     journal = tmp_path / "study.log"

@@ -5,14 +5,21 @@ Optuna storages for studies that several processes or machines share.
 * a file ending in ``.log`` or ``.journal``: Optuna's journal file, safe for many processes, also on a shared
   file system (rl-zoo uses the ``.log`` convention too);
 * a URL (``sqlite:///study.db``, ``postgresql://user:password@host/db``, ``mysql://...``): any RDB storage.
+
+RDB storages (SQLite included) record a heartbeat of every running trial. A trial whose worker stopped without
+finishing it (a killed process, a machine that went away) is marked failed once its heartbeat is older than
+:data:`STALE_TRIAL_SECONDS`, when a worker next starts a trial of the study, and its parameters are queued again
+(at most :data:`STALE_TRIAL_RETRIES` times). A study can so be resumed by running the same ``sb3-hits tune``
+command again, without a dead trial holding one of ``--max-total-trials``. Journal files have no heartbeat.
 """
 
 from __future__ import annotations
 
 import pathlib
+import warnings
 
 import optuna
-from optuna.storages import BaseStorage, JournalStorage, RDBStorage
+from optuna.storages import BaseStorage, JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.storages.journal import JournalFileBackend
 
 from sb3_hits.zoo.hyperparams import ZooError
@@ -21,6 +28,10 @@ SQLITE_SUFFIXES = (".db", ".sqlite", ".sqlite3")
 JOURNAL_SUFFIXES = (".log", ".journal")
 # Workers on one SQLite file wait for each other's writes instead of failing with "database is locked".
 SQLITE_TIMEOUT_SECONDS = 60
+# Running trials write a heartbeat this often; one silent for STALE_TRIAL_SECONDS is taken as dead.
+HEARTBEAT_SECONDS = 60
+STALE_TRIAL_SECONDS = 300
+STALE_TRIAL_RETRIES = 3
 
 
 def storage_file(storage: str) -> pathlib.Path | None:
@@ -32,12 +43,14 @@ def storage_file(storage: str) -> pathlib.Path | None:
     return pathlib.Path(storage)
 
 
-def open_storage(storage: str, must_exist: bool = False) -> BaseStorage:
+def open_storage(storage: str, must_exist: bool = False, stale_trial_seconds: int = STALE_TRIAL_SECONDS) -> BaseStorage:
     """
     Open (or create) an Optuna storage.
 
     :param storage: a SQLite or journal file, or a storage URL (see the module docstring)
     :param must_exist: the storage must already hold studies (reading results, not starting a study)
+    :param stale_trial_seconds: RDB storages: seconds without a heartbeat after which a running trial is failed
+        and its parameters queued again
     :return: the storage
     """
     path = storage_file(storage)
@@ -58,7 +71,16 @@ def open_storage(storage: str, must_exist: bool = False) -> BaseStorage:
                 )
             storage = f"sqlite:///{path}"
         engine_kwargs = {"connect_args": {"timeout": SQLITE_TIMEOUT_SECONDS}} if storage.startswith("sqlite") else {}
-        return RDBStorage(storage, engine_kwargs=engine_kwargs)
+        with warnings.catch_warnings():
+            # Optuna marks heartbeats experimental since 2.8; they are what makes a study resumable.
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return RDBStorage(
+                storage,
+                engine_kwargs=engine_kwargs,
+                heartbeat_interval=min(HEARTBEAT_SECONDS, stale_trial_seconds),
+                grace_period=stale_trial_seconds,
+                heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=STALE_TRIAL_RETRIES),
+            )
     except ZooError:
         raise
     except Exception as error:  # SQLAlchemy's errors (missing driver, unreachable server) are not one class
