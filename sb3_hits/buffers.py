@@ -787,20 +787,18 @@ def _store_written_rows(state: dict[str, Any], buffer_size: int, pos: int) -> No
     """
     unwritten_rows: dict[str, Any] = {}
     for key, value in state.items():
-        if isinstance(value, np.ndarray) and value.ndim > 0 and len(value) == buffer_size:
+        if _is_per_row(value, buffer_size):
             state[key], unwritten_rows[key] = value[:pos], value[pos].copy()
-        elif (
-            isinstance(value, dict)
-            and value
-            and all(
-                isinstance(array, np.ndarray) and array.ndim > 0 and len(array) == buffer_size
-                for array in value.values()
-            )
-        ):
+        elif isinstance(value, dict) and value and all(_is_per_row(array, buffer_size) for array in value.values()):
             state[key] = {name: array[:pos] for name, array in value.items()}
             unwritten_rows[key] = {name: array[pos].copy() for name, array in value.items()}
     state[_STORED_ROWS_KEY] = pos
     state[_UNWRITTEN_ROW_KEY] = unwritten_rows
+
+
+def _is_per_row(value: Any, buffer_size: int) -> bool:
+    """Whether ``value`` is an array with one row per buffer position."""
+    return isinstance(value, np.ndarray) and value.ndim > 0 and len(value) == buffer_size
 
 
 def _restore_unwritten_rows(state: dict[str, Any]) -> None:

@@ -49,6 +49,7 @@ class BudgetEnv:
     state_fn: Callable[[dict[str, np.ndarray]], float]
     setting: str
     return_metric: bool  # the env's published figure is the return (-T on failure), else the success rate
+    state_format: str = ".0f"
 
 
 ENVS = {
@@ -57,6 +58,7 @@ ENVS = {
         ship_position,
         "The bridge stands at position 4.3 of 10 and is passable from step 563; the goal is at 8.5.",
         return_metric=True,
+        state_format=".2f",
     ),
     "PendulumHAC-v1": BudgetEnv(
         "angle from upright then (°)",
@@ -138,7 +140,7 @@ def describe(env_id: str, run: str, episodes: list[Episode], time_limit: int) ->
     return (
         f"| {run} | {successes} of {evaluations} | {final} | "
         f"{', '.join(str(length) for length in first.subgoal_lengths[:6])} | "
-        f"{_range(budget_ends)} | {_range(states, '.2f' if env_id == 'Drawbridge-v1' else '.0f')} | "
+        f"{_range(budget_ends)} | {_range(states, ENVS[env_id].state_format)} | "
         f"{_range(goal_steps) if goal_steps else 'never'} ({len(goal_steps)} of {len(episodes)}) |"
     )
 
