@@ -8,6 +8,7 @@ then do not compete inside each process.
 
 from __future__ import annotations
 
+import math
 import os
 
 # Read by XLA when its CPU backend starts (the first JAX computation), so this must come before any.
@@ -51,6 +52,18 @@ TORCH_ACTIVATIONS: dict[type[th.nn.Module], Callable[[jax.Array], jax.Array]] = 
     th.nn.SiLU: nn.silu,
     th.nn.LeakyReLU: partial(nn.leaky_relu, negative_slope=0.01),
 }
+
+# The same activations in NumPy, for acting without a compiled call.
+NUMPY_ACTIVATIONS: dict[Callable[[jax.Array], jax.Array], Callable[[np.ndarray], np.ndarray]] = {
+    nn.relu: lambda features: np.maximum(features, 0.0),
+    nn.tanh: np.tanh,
+    nn.elu: lambda features: np.where(features > 0.0, features, np.expm1(np.minimum(features, 0.0))),
+    nn.silu: lambda features: features / (1.0 + np.exp(-features)),
+    TORCH_ACTIVATIONS[th.nn.LeakyReLU]: lambda features: np.where(features >= 0.0, features, 0.01 * features),
+}
+
+# Standard normal draws per block of the acting noise (one generator call per block, not per action).
+ACTION_NOISE_BLOCK = 4096
 
 
 def jax_activation(activation_fn: Any) -> Callable[[jax.Array], jax.Array]:
@@ -401,15 +414,95 @@ def metric_names(settings: UpdateSettings) -> list[str]:
     return names
 
 
-def act(
-    params: Any, observations: jax.Array, key: jax.Array, deterministic: jax.Array, actor_def: GaussianActor
-) -> tuple[jax.Array, jax.Array]:
-    """Actions in [-1, 1]: ``tanh(mean)`` where ``deterministic``, else a sample; and the next key."""
-    key, noise_key = jax.random.split(key)
-    mean, log_std = cast(tuple[jax.Array, jax.Array], actor_def.apply(params, observations, method="gaussian"))
-    noise = jax.random.normal(noise_key, mean.shape, dtype=mean.dtype)
-    sampled = jnp.tanh(mean + noise * jnp.exp(log_std))
-    return jnp.where(deterministic[:, None], jnp.tanh(mean), sampled), key
+def numpy_activation(activation_fn: Callable[[jax.Array], jax.Array]) -> Callable[[np.ndarray], np.ndarray]:
+    """The NumPy counterpart of a flax activation; any other JAX function is applied eagerly (slower, same result)."""
+    if activation_fn in NUMPY_ACTIVATIONS:
+        return NUMPY_ACTIVATIONS[activation_fn]
+    return lambda features: np.asarray(activation_fn(jnp.asarray(features)))
+
+
+class NumpyActor:
+    """
+    :class:`GaussianActor`'s forward pass in NumPy, on a copy of its weights.
+
+    The hierarchies act one env step at a time: a jitted call costs 60–200 µs of dispatch there, this forward
+    pass tens of µs.
+
+    :param params: the actor's flax variables
+    :param actor_def: its module (layer count, activation, log-std range)
+    """
+
+    def __init__(self, params: Any, actor_def: GaussianActor) -> None:
+        layers = params["params"]
+
+        def weights(name: str) -> tuple[np.ndarray, np.ndarray]:
+            return np.asarray(layers[name]["kernel"]), np.asarray(layers[name]["bias"])
+
+        self.hidden = [weights(f"latent_pi_{index}") for index in range(len(actor_def.net_arch))]
+        self.mean_layer, self.log_std_layer = weights("mu"), weights("log_std")
+        self.activation = numpy_activation(actor_def.activation_fn)
+        self.log_std_range = (actor_def.log_std_min, actor_def.log_std_max)
+
+    def gaussian(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and clamped log-std of the Gaussian before the tanh, shape ``(batch, action_dim)`` each."""
+        features = observations
+        for kernel, bias in self.hidden:
+            features = self.activation(features @ kernel + bias)
+        mean = features @ self.mean_layer[0] + self.mean_layer[1]
+        log_std = np.clip(features @ self.log_std_layer[0] + self.log_std_layer[1], *self.log_std_range)
+        return mean, log_std
+
+
+class ActionNoiseStream:
+    """
+    Standard normal draws for sampled actions, made in blocks by a NumPy generator.
+
+    Its whole state is the seed of the current block and how many of its draws are used: the learner saves both
+    with its JAX state, so a resumed run draws the same noise.
+
+    :param seed_words: the first block's seed (``uint32`` words)
+    :param used: draws of that block already taken
+    """
+
+    def __init__(self, seed_words: np.ndarray, used: int = 0) -> None:
+        self.restore(seed_words, used)
+
+    def restore(self, seed_words: np.ndarray, used: int) -> None:
+        """
+        Go to block ``seed_words`` with ``used`` of its draws taken.
+
+        :param seed_words: the block's seed
+        :param used: draws taken, ``0 <= used <= ACTION_NOISE_BLOCK``
+        """
+        if not 0 <= used <= ACTION_NOISE_BLOCK:
+            raise ValueError(f"An action-noise block has {ACTION_NOISE_BLOCK} draws, not {used} used.")
+        self.seed_words = np.array(seed_words, dtype=np.uint32)
+        generator = np.random.default_rng(self.seed_words)
+        self._block = generator.standard_normal(ACTION_NOISE_BLOCK, dtype=np.float32)
+        self._block.flags.writeable = False  # draws are views of it
+        self._next_seed_words = generator.integers(0, 2**32, size=self.seed_words.shape, dtype=np.uint32)
+        self.used = used
+
+    def draw(self, shape: tuple[int, ...]) -> np.ndarray:
+        """
+        The next standard normal draws, in order across blocks.
+
+        :param shape: the draws' shape
+        :return: float32 draws
+        """
+        needed = math.prod(shape)
+        if self.used + needed <= ACTION_NOISE_BLOCK:  # the usual case: a slice of the current block
+            self.used += needed
+            return self._block[self.used - needed : self.used].reshape(shape)
+        pieces = []
+        while needed > 0:
+            if self.used == ACTION_NOISE_BLOCK:
+                self.restore(self._next_seed_words, 0)
+            taken = min(needed, ACTION_NOISE_BLOCK - self.used)
+            pieces.append(self._block[self.used : self.used + taken])
+            self.used += taken
+            needed -= taken
+        return np.concatenate(pieces).reshape(shape) if pieces else np.zeros(shape, dtype=np.float32)
 
 
 # JAX's events of one compilation: tracing, lowering to MLIR, and XLA's compile.
@@ -456,6 +549,10 @@ class CompiledCalls:
             self.compiles += CompileClock.backend_compiles - compiles
 
 
+# Leaves of the saved JAX state that older saved models do not have.
+OPTIONAL_STATE_PREFIX = "['action_noise']"
+
+
 class JaxParameters:
     """
     A learner's JAX state seen as a torch ``state_dict``, so that SB3's zip saves and loads it like a module.
@@ -480,6 +577,8 @@ class JaxParameters:
         leaves, treedef = jax.tree_util.tree_flatten_with_path(current)
         names = [jax.tree_util.keystr(path) for path, _ in leaves]
         missing, unexpected = set(names) - set(state_dict), set(state_dict) - set(names)
+        # Models saved before acting had its own noise stream lack it: they keep the freshly seeded one.
+        missing = {name for name in missing if not name.startswith(OPTIONAL_STATE_PREFIX)}
         if strict and (missing or unexpected):
             raise ValueError(
                 f"The saved JAX state does not fit this learner (missing {sorted(missing)}, unexpected "
@@ -521,7 +620,8 @@ class JaxSAC(SbxSAC):
       length is an input, so calls of any length reuse one executable per batch size; the time spent compiling
       is in :attr:`compile_seconds` and logged as ``train/compile_seconds``.
     - Dict observations are concatenated in key order (as FastSAC's ``ConcatExtractor``); :meth:`act_numpy`
-      gives the hierarchies' rollouts actions from NumPy observations in one compiled call.
+      gives the hierarchies' rollouts actions from NumPy observations, computed in NumPy (:class:`NumpyActor`,
+      noise from :class:`ActionNoiseStream`): per env step that is cheaper than a compiled call.
     - Saved through SB3's zip as a ``state_dict`` (:class:`JaxParameters`: networks, targets, optimizer states,
       entropy coefficient and random keys), also inside a hierarchy's zip.
 
@@ -618,12 +718,17 @@ class JaxSAC(SbxSAC):
             self._observation_keys: list[str] | None = list(self.observation_space.spaces)
         else:
             self._observation_keys = None
+        # Sampled actions draw their noise from a NumPy stream of their own (saved with the keys); a loaded model's
+        # `action_noise` state replaces this one.
+        self.key, noise_key = jax.random.split(self.key)
+        self._action_noise = ActionNoiseStream(np.asarray(jax.random.key_data(noise_key)))
+        self._numpy_actor: NumpyActor | None = None
+        self._numpy_actor_params: Any = None
         # Strongly typed leaves: a loaded state (never weakly typed) then fits the executables compiled before.
         self._set_jax_state(jax.tree_util.tree_map(strongly_typed, self._jax_state()))
         # Unjitted module definitions (SBX replaces the policy's `apply` by jitted ones).
         self._actor_def: GaussianActor = cast(GaussianActor, self.policy.actor.clone())
         self._critic_def: nn.Module = self.policy.qf.clone()
-        self._act_calls = CompiledCalls(partial(act, actor_def=self._actor_def))
         self._build_update()
 
     def _build_update(self) -> None:
@@ -672,7 +777,9 @@ class JaxSAC(SbxSAC):
             "ent_coef_state",
             "key",
             "_train_calls",
-            "_act_calls",
+            "_action_noise",
+            "_numpy_actor",
+            "_numpy_actor_params",
             "_actor_def",
             "_critic_def",
             "_update_settings",
@@ -696,17 +803,23 @@ class JaxSAC(SbxSAC):
             "ent_coef": self.ent_coef_state,
             "key": self.key,
             "policy_key": self.policy.key,
+            "action_noise": {
+                "seed_words": jnp.asarray(self._action_noise.seed_words),
+                "used": jnp.asarray(self._action_noise.used, dtype=jnp.int32),
+            },
         }
 
     def _set_jax_state(self, state: dict[str, Any]) -> None:
         self.policy.actor_state, self.policy.qf_state = state["actor"], state["critic"]
         self.ent_coef_state, self.key, self.policy.key = state["ent_coef"], state["key"], state["policy_key"]
+        noise = state["action_noise"]
+        self._action_noise.restore(np.asarray(noise["seed_words"]), int(noise["used"]))
 
     @property
     def compile_seconds(self) -> float:
-        """Seconds spent compiling the update and the action calls (once per input shape)."""
-        calls = [getattr(self, name, None) for name in ("_train_calls", "_act_calls")]
-        return sum(call.compile_seconds for call in calls if call is not None)
+        """Seconds spent compiling the update (once per batch size)."""
+        calls = getattr(self, "_train_calls", None)
+        return calls.compile_seconds if calls is not None else 0.0
 
     # ------------------------------------------------------------------ acting
     def act_numpy(
@@ -719,10 +832,23 @@ class JaxSAC(SbxSAC):
         :param deterministic: per row (or for all), the mean action instead of a sample
         :return: actions, shape ``(batch, action_dim)``
         """
-        flat = self._flat_observations(observations)
-        mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), (len(flat),))
-        actions, self.key = self._act_calls(self.policy.actor_state.params, flat, self.key, mask)
-        return np.asarray(actions)
+        mean, log_std = self._current_numpy_actor().gaussian(self._flat_observations(observations))
+        # Only sampled rows take noise: evaluating does not move the training stream.
+        sampled_rows = ~np.broadcast_to(np.asarray(deterministic, dtype=bool), (len(mean),))
+        if sampled_rows.all():
+            return np.tanh(mean + self._action_noise.draw(mean.shape) * np.exp(log_std))
+        actions = np.tanh(mean)
+        if sampled_rows.any():
+            noise = self._action_noise.draw((int(sampled_rows.sum()), mean.shape[1]))
+            actions[sampled_rows] = np.tanh(mean[sampled_rows] + noise * np.exp(log_std[sampled_rows]))
+        return actions
+
+    def _current_numpy_actor(self) -> NumpyActor:
+        """The NumPy actor of the current weights (rebuilt after every update or load, which replace them)."""
+        params = self.policy.actor_state.params
+        if self._numpy_actor is None or self._numpy_actor_params is not params:
+            self._numpy_actor, self._numpy_actor_params = NumpyActor(params, self._actor_def), params
+        return self._numpy_actor
 
     def min_q_numpy(self, observations: dict[str, np.ndarray] | np.ndarray, actions: np.ndarray) -> np.ndarray:
         """

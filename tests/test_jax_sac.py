@@ -22,6 +22,9 @@ from sb3_hits import HiTS  # noqa: E402
 from sb3_hits.common import SpacesEnv, learner_class_named  # noqa: E402
 from sb3_hits.fast_sac import FastSAC  # noqa: E402
 from sb3_hits.jax_sac import (  # noqa: E402
+    ACTION_NOISE_BLOCK,
+    OPTIONAL_STATE_PREFIX,
+    ActionNoiseStream,
     JaxSAC,
     JaxSACPolicy,
     SACBatch,
@@ -276,6 +279,88 @@ def test_torch_activation_classes_are_translated_and_unknown_ones_refused() -> N
         JaxSAC("MultiInputPolicy", _spaces_env(), policy_kwargs={"activation_fn": th.nn.Softsign})
     with pytest.raises(ValueError, match="squashed_critic_loss"):
         JaxSAC("MultiInputPolicy", _spaces_env(), squashed_critic_loss="huber")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("activation_fn", [th.nn.ReLU, th.nn.Tanh, th.nn.ELU, th.nn.SiLU, th.nn.LeakyReLU, "gelu"])
+def test_numpy_actor_computes_the_flax_actor(activation_fn: Any) -> None:
+    # gelu has no NumPy counterpart here: the NumPy actor applies the JAX function eagerly.
+    activation = jax.nn.gelu if activation_fn == "gelu" else activation_fn
+    learner = JaxSAC("MultiInputPolicy", _spaces_env(), policy_kwargs={"activation_fn": activation}, seed=3)
+    observations = np.random.default_rng(0).normal(scale=3.0, size=(64, 6)).astype(np.float32)
+    params = learner.policy.actor_state.params
+    expected = learner._actor_def.apply(params, observations, method="gaussian")
+    actual = learner._current_numpy_actor().gaussian(observations)
+    for expected_part, actual_part in zip(expected, actual):
+        np.testing.assert_allclose(actual_part, np.asarray(expected_part), rtol=1e-5, atol=1e-5)
+        assert actual_part.dtype == np.float32
+
+
+def test_action_noise_stream_continues_across_blocks_and_from_its_state() -> None:
+    seed_words = np.array([7, 9], dtype=np.uint32)
+    generator = np.random.default_rng(seed_words)
+    first_block = generator.standard_normal(ACTION_NOISE_BLOCK, dtype=np.float32)
+    second_seed = generator.integers(0, 2**32, size=2, dtype=np.uint32)
+    second_block = np.random.default_rng(second_seed).standard_normal(ACTION_NOISE_BLOCK, dtype=np.float32)
+
+    stream = ActionNoiseStream(seed_words)
+    np.testing.assert_array_equal(stream.draw((1000, 4)), first_block[:4000].reshape(1000, 4))
+    np.testing.assert_array_equal(
+        stream.draw((50, 4)), np.concatenate([first_block[4000:], second_block[:104]]).reshape(50, 4)
+    )
+    assert stream.used == 104 and list(stream.seed_words) == list(second_seed)
+    assert stream.draw((0, 4)).shape == (0, 4) and stream.used == 104
+    resumed = ActionNoiseStream(stream.seed_words, stream.used)
+    np.testing.assert_array_equal(resumed.draw((3, 2)), stream.draw((3, 2)))
+    # Draws beyond a whole block keep the order too.
+    np.testing.assert_array_equal(
+        ActionNoiseStream(seed_words).draw((2 * ACTION_NOISE_BLOCK,))[ACTION_NOISE_BLOCK:], second_block
+    )
+    with pytest.raises(ValueError, match="not 4097 used"):
+        ActionNoiseStream(seed_words, ACTION_NOISE_BLOCK + 1)
+
+
+def test_sampled_rows_take_the_stream_noise_and_deterministic_rows_none() -> None:
+    learner = JaxSAC("MultiInputPolicy", _spaces_env(), seed=2)
+    generator = np.random.default_rng(1)
+    observations = {
+        key: generator.normal(size=(4, *space.shape)).astype(np.float32)
+        for key, space in OBSERVATION_SPACE.spaces.items()
+    }
+    mean, log_std = (
+        np.asarray(part)
+        for part in learner._actor_def.apply(
+            learner.policy.actor_state.params, learner._flat_observations(observations), method="gaussian"
+        )
+    )
+    noise = ActionNoiseStream(learner._action_noise.seed_words, learner._action_noise.used).draw((2, 2))
+
+    used = learner._action_noise.used
+    np.testing.assert_allclose(learner.act_numpy(observations, True), np.tanh(mean), atol=1e-6)
+    assert learner._action_noise.used == used  # evaluation leaves the training noise where it was
+    actions = learner.act_numpy(observations, np.array([True, False, True, False]))
+    np.testing.assert_allclose(actions[[0, 2]], np.tanh(mean[[0, 2]]), atol=1e-6)
+    np.testing.assert_allclose(actions[[1, 3]], np.tanh(mean[[1, 3]] + noise * np.exp(log_std[[1, 3]])), atol=1e-6)
+    assert learner._action_noise.used == used + 4
+
+
+def test_saved_models_resume_the_noise_and_older_ones_load_without_it(tmp_path: Any) -> None:
+    learner = JaxSAC("MultiInputPolicy", _spaces_env(), seed=4)
+    observations = {key: np.zeros((3, *space.shape), np.float32) for key, space in OBSERVATION_SPACE.spaces.items()}
+    learner.act_numpy(observations, False)
+    learner.save(tmp_path / "learner.zip")
+    loaded = JaxSAC.load(tmp_path / "learner.zip", env=_spaces_env())
+    np.testing.assert_array_equal(loaded.act_numpy(observations, False), learner.act_numpy(observations, False))
+
+    state = learner.jax_parameters.state_dict()
+    older = {name: value for name, value in state.items() if not name.startswith(OPTIONAL_STATE_PREFIX)}
+    assert len(older) == len(state) - 2
+    fresh = JaxSAC("MultiInputPolicy", _spaces_env(), seed=5)
+    fresh.jax_parameters.load_state_dict(older)
+    for name, value in fresh.jax_parameters.state_dict().items():
+        if name in older:
+            np.testing.assert_array_equal(value.numpy(), older[name].numpy())
+    with pytest.raises(ValueError, match="missing"):
+        fresh.jax_parameters.load_state_dict({name: value for name, value in older.items() if "actor" not in name})
 
 
 def test_learner_names() -> None:
