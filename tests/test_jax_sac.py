@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import pathlib
 import sys
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -442,3 +444,23 @@ def test_zoo_entries_choose_the_learner_and_check_its_keys() -> None:
         prepare_hyperparams("hits", {**entry, "learner": "torch"})
     with pytest.raises(ZooError, match="'torch' \\(FastSAC\\) or 'jax'"):
         prepare_hyperparams("hits", {**entry, "learner": "flax"})
+
+
+def test_the_acting_benchmark_times_two_paths_that_give_the_same_action() -> None:
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchmarks"))
+    import acting_speed
+
+    learner = JaxSAC("MultiInputPolicy", _spaces_env(), seed=6)
+    observation = {key: np.full((1, *space.shape), 0.5, np.float32) for key, space in OBSERVATION_SPACE.spaces.items()}
+    compiled = jax.jit(partial(acting_speed.compiled_act, actor_def=learner._actor_def))
+    actions, _ = compiled(
+        learner.policy.actor_state.params,
+        learner._flat_observations(observation),
+        jax.random.PRNGKey(0),
+        np.array([True]),
+    )
+    np.testing.assert_allclose(learner.act_numpy(observation, True), np.asarray(actions), atol=1e-6)
+    calls = acting_speed.level_calls(learner, deterministic=False)
+    assert set(calls) == {"numpy", "compiled"}
+    times = acting_speed.best_microseconds(calls, n_calls=3, rounds=2)
+    assert set(times) == {"numpy", "compiled"} and all(0.0 < value < 1e6 for value in times.values())
