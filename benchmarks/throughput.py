@@ -167,7 +167,10 @@ def instrument(model: Any, timers: Timers) -> list[Any]:
     learners = list(model.levels) if hasattr(model, "levels") else [model]
     for learner in learners:
         timers.wrap(learner, "train", "updates")
-        timers.wrap(learner.replay_buffer, "sample", "sampling")
+        if hasattr(learner, "_sample_numpy"):  # JaxSAC samples NumPy arrays, past the buffer's torch `sample`
+            timers.wrap(learner, "_sample_numpy", "sampling")
+        else:
+            timers.wrap(learner.replay_buffer, "sample", "sampling")
     timers.wrap(model, "_level_actions" if hasattr(model, "levels") else "predict", "inference")
     env = model.get_env()
     timers.wrap(env, "step_async", "env")
@@ -196,7 +199,7 @@ def run_configuration(algo: str, env_id: str, learner_name: str, n_envs: int, st
     env_steps = model.num_timesteps - timesteps_before
     gradient_steps = [learner._n_updates - before for learner, before in zip(learners, updates_before)]
     seconds = dict(timers.seconds)
-    # JaxSAC compiles its update and action calls once per process (during the warm-up here).
+    # JaxSAC compiles its update once per process (during the warm-up here).
     compile_seconds = sum(getattr(learner, "compile_seconds", 0.0) for learner in learners)
     return {
         "algo": algo,

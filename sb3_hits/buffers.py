@@ -5,7 +5,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from enum import Enum
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
@@ -114,6 +114,30 @@ def _env_goal_filter(env: VecEnv | None) -> GoalFilterFn | None:
 def stack_observations(observations: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """Per-transition Dict observations stacked into one array per key."""
     return {key: np.stack([observation[key] for observation in observations]) for key in observations[0]}
+
+
+class SampledArrays(NamedTuple):
+    """A sample as NumPy arrays: the fields of SB3's ``DictReplayBufferSamples``, dones and rewards ``(batch, 1)``."""
+
+    observations: dict[str, np.ndarray]
+    actions: np.ndarray
+    next_observations: dict[str, np.ndarray]
+    dones: np.ndarray
+    rewards: np.ndarray
+
+
+def rows_at(array: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """
+    ``array[positions, 0]`` of a buffer array of shape ``(buffer_size, 1, ...)``, as a new array.
+
+    ``np.take`` on the env axis's view gathers the same rows several times faster than fancy indexing does on
+    buffers of millions of rows (``benchmarks/throughput.py``'s sampling share).
+
+    :param array: the buffer array
+    :param positions: buffer positions, of any shape
+    :return: shape ``positions.shape + array.shape[2:]``
+    """
+    return np.take(array[:, 0], positions, axis=0)
 
 
 class HierarchicalReplayBuffer(HerReplayBuffer):
@@ -465,12 +489,29 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         :param env: VecNormalize to normalize observations (as in SB3)
         :return: the samples, with hindsight goals, rewards and dones where relabeled
         """
+        arrays = self.sample_arrays(batch_size, env)
+        return DictReplayBufferSamples(
+            observations={key: self.to_torch(value) for key, value in arrays.observations.items()},
+            actions=self.to_torch(arrays.actions),
+            next_observations={key: self.to_torch(value) for key, value in arrays.next_observations.items()},
+            dones=self.to_torch(arrays.dones),
+            rewards=self.to_torch(arrays.rewards),
+        )
+
+    def sample_arrays(self, batch_size: int, env: VecNormalize | None = None) -> SampledArrays:
+        """
+        :meth:`sample` as NumPy arrays, for learners that do not compute with torch (no conversion, no copy).
+
+        :param batch_size: number of transitions
+        :param env: VecNormalize to normalize observations (as in SB3)
+        :return: the samples, with hindsight goals, rewards and dones where relabeled
+        """
         batch_indices, future_indices, relabel = self._sample_future_indices(self.draw_positions(batch_size))
-        observations = {key: value[batch_indices, 0].copy() for key, value in self.observations.items()}
-        next_observations = {key: value[batch_indices, 0].copy() for key, value in self.next_observations.items()}
-        actions = self.actions[batch_indices, 0]
-        rewards = self.rewards[batch_indices, 0].copy()
-        dones = self.dones[batch_indices, 0] * (1.0 - self.timeouts[batch_indices, 0])
+        observations = {key: rows_at(value, batch_indices) for key, value in self.observations.items()}
+        next_observations = {key: rows_at(value, batch_indices) for key, value in self.next_observations.items()}
+        actions = rows_at(self.actions, batch_indices)
+        rewards = rows_at(self.rewards, batch_indices)
+        dones = rows_at(self.dones, batch_indices) * (1.0 - rows_at(self.timeouts, batch_indices))
 
         if relabel.any():
             relabeled = np.flatnonzero(relabel)
@@ -486,12 +527,12 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
 
         observations = self._normalize_obs(observations, env)  # type: ignore[assignment]
         next_observations = self._normalize_obs(next_observations, env)  # type: ignore[assignment]
-        return DictReplayBufferSamples(
-            observations={key: self.to_torch(value) for key, value in observations.items()},
-            actions=self.to_torch(actions),
-            next_observations={key: self.to_torch(value) for key, value in next_observations.items()},
-            dones=self.to_torch(dones.astype(np.float32)).reshape(-1, 1),
-            rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
+        return SampledArrays(
+            observations=observations,  # type: ignore[arg-type]
+            actions=actions,
+            next_observations=next_observations,  # type: ignore[arg-type]
+            dones=dones.astype(np.float32).reshape(-1, 1),
+            rewards=self._normalize_reward(rewards.reshape(-1, 1), env),
         )
 
     def sample_batches(
@@ -563,8 +604,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         :param positions: buffer positions of stored transitions
         :return: copies per position
         """
-        candidates = self.goal_candidates[positions, 0]
-        return np.where(self.hindsight[positions, 0], np.minimum(self._copies_per_transition(), candidates), 0)
+        candidates = rows_at(self.goal_candidates, positions)
+        return np.where(rows_at(self.hindsight, positions), np.minimum(self._copies_per_transition(), candidates), 0)
 
     def _sample_future_indices(self, batch_indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
@@ -574,8 +615,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         :return: the batch's buffer positions (with ``future_pairs``, relabeled entries may move to another
             transition of the same episode), buffer positions of the goal transitions, and which entries get relabeled
         """
-        episode_start = self.ep_start[batch_indices, 0]
-        episode_length = self.ep_length[batch_indices, 0]
+        episode_start = rows_at(self.ep_start, batch_indices)
+        episode_length = rows_at(self.ep_length, batch_indices)
         index_in_episode = (batch_indices - episode_start) % self.buffer_size
         if self.stored_copies:
             # Of a transition's 1 + c stored entries, c are hindsight copies.
@@ -588,10 +629,10 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             moved = (episode_start + transition) % self.buffer_size
             # Whether a pair is relabeled depends on its transition only (testing penalties never are), so the
             # pairs of the eligible transitions stay uniform.
-            relabel = her_share & has_candidate & self.hindsight[moved, 0]
+            relabel = her_share & has_candidate & rows_at(self.hindsight, moved)
             batch_indices = np.where(relabel, moved, batch_indices)
             return batch_indices, (episode_start + chosen) % self.buffer_size, relabel
-        wants_hindsight = her_share & self.hindsight[batch_indices, 0]
+        wants_hindsight = her_share & rows_at(self.hindsight, batch_indices)
         if self.goal_selection_strategy == GoalSelectionStrategy.FUTURE:
             first_candidate = index_in_episode + self.future_offset
             has_candidate = first_candidate < episode_length
@@ -666,7 +707,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             rows = slice(start, start + chunk)
             offsets = first_candidate[rows, None] + np.arange(window)[None, :]
             inside = offsets < episode_length[rows, None]
-            accepted = self.goal_source[(episode_start[rows, None] + offsets) % self.buffer_size, 0] & inside
+            accepted = rows_at(self.goal_source, (episode_start[rows, None] + offsets) % self.buffer_size) & inside
             n_accepted = accepted.sum(axis=1)
             rank = np.floor(draws[rows] * np.maximum(n_accepted, 1)).astype(np.int64)
             # The (rank + 1)-th accepted index of each row.
@@ -684,14 +725,14 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         episode_start: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Redraw future transitions whose achieved goal the filter rejects; give up after a few draws."""
-        accepted = self.goal_source[(episode_start + chosen) % self.buffer_size, 0] & has_candidate
+        accepted = rows_at(self.goal_source, (episode_start + chosen) % self.buffer_size) & has_candidate
         for _ in range(_FILTERED_GOAL_DRAWS - 1):
             pending = np.flatnonzero(has_candidate & ~accepted)
             if len(pending) == 0:
                 break
             redrawn = first_candidate[pending] + np.floor(np.random.uniform(size=len(pending)) * span[pending])
             chosen[pending] = redrawn.astype(np.int64)
-            accepted[pending] = self.goal_source[(episode_start[pending] + chosen[pending]) % self.buffer_size, 0]
+            accepted[pending] = rows_at(self.goal_source, (episode_start[pending] + chosen[pending]) % self.buffer_size)
         return chosen, accepted
 
     def _relabel(
@@ -705,7 +746,7 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
         dones: np.ndarray,
     ) -> None:
         """Overwrite goals (and time), rewards and dones of the relabeled batch entries in place."""
-        new_goals = self.next_observations["achieved_goal"][future_indices, 0]
+        new_goals = rows_at(self.next_observations["achieved_goal"], future_indices)
         observations["desired_goal"][batch_positions] = new_goals
         next_observations["desired_goal"][batch_positions] = new_goals
         next_achieved = next_observations["achieved_goal"][batch_positions]
@@ -731,8 +772,8 @@ class HierarchicalReplayBuffer(HerReplayBuffer):
             new_rewards, terminals = goal_reward_fn(
                 next_achieved,
                 new_goals,
-                self.actions[buffer_indices, 0],
-                self.segment_steps[buffer_indices, 0],
+                rows_at(self.actions, buffer_indices),
+                rows_at(self.segment_steps, buffer_indices),
             )
             rewards[batch_positions] = new_rewards
             dones[batch_positions] = np.asarray(terminals, dtype=np.float32)

@@ -871,15 +871,19 @@ class JaxSAC(SbxSAC):
 
     def _flat_observations(self, observations: dict[str, Any] | np.ndarray) -> np.ndarray:
         """Float32 observations, Dict entries concatenated in the space's key order."""
+        parts = self._observation_parts(observations)
+        if len(parts) == 1:
+            return parts[0].astype(np.float32, copy=False)
+        return np.concatenate(parts, axis=1, dtype=np.float32)
+
+    def _observation_parts(self, observations: dict[str, Any] | np.ndarray) -> list[np.ndarray]:
+        """The observation's arrays in the order of the flat observation, each as ``(batch, features)``."""
         if self._observation_keys is None:
-            array = np.asarray(observations, dtype=np.float32)
-            return array.reshape(len(array), -1)
+            array = np.asarray(observations)
+            return [array.reshape(len(array), -1)]
         assert isinstance(observations, Mapping)
         batch = len(observations[self._observation_keys[0]])
-        return np.concatenate(
-            [np.asarray(observations[key], dtype=np.float32).reshape(batch, -1) for key in self._observation_keys],
-            axis=1,
-        )
+        return [np.asarray(observations[key]).reshape(batch, -1) for key in self._observation_keys]
 
     # ------------------------------------------------------------------ training
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
@@ -909,6 +913,36 @@ class JaxSAC(SbxSAC):
             hyperparams = state.opt_state.hyperparams
             hyperparams["learning_rate"] = np.asarray(rate, dtype=hyperparams["learning_rate"].dtype)
 
+    def _sample_numpy(self, n_rows: int) -> tuple[Any, np.ndarray, Any, np.ndarray, np.ndarray, np.ndarray]:
+        """
+        ``n_rows`` transitions as NumPy arrays: observations, actions, next observations, rewards, dones,
+        discounts. The hierarchies' buffer gives arrays directly; SB3's buffers give tensors, converted here.
+        """
+        assert self.replay_buffer is not None
+        sample_arrays = getattr(self.replay_buffer, "sample_arrays", None)
+        if sample_arrays is not None:
+            arrays = sample_arrays(n_rows, env=self._vec_normalize_env)
+            discounts = np.full_like(arrays.rewards, self.gamma, dtype=np.float32)
+            return (
+                arrays.observations,
+                arrays.actions,
+                arrays.next_observations,
+                arrays.rewards,
+                arrays.dones,
+                discounts,
+            )
+        samples = self.replay_buffer.sample(n_rows, env=self._vec_normalize_env)
+        rewards = samples.rewards.numpy()
+        return (
+            _as_numpy(samples.observations),
+            samples.actions.numpy(),
+            _as_numpy(samples.next_observations),
+            rewards,
+            samples.dones.numpy(),
+            # SB3's n-step buffers give the discounts; others discount every row by gamma.
+            samples.discounts.numpy() if samples.discounts is not None else np.full_like(rewards, self.gamma),
+        )
+
     def _replay_chunks(self, gradient_steps: int, batch_size: int) -> Iterator[tuple[int, int, SACBatch]]:
         """
         Batches for up to 64 gradient steps per buffer call, stacked into arrays of 64 batches (the rows past the
@@ -918,28 +952,37 @@ class JaxSAC(SbxSAC):
         for first in range(0, gradient_steps, SAMPLE_CHUNK):
             n_batches = min(SAMPLE_CHUNK, gradient_steps - first)
             # Every entry of a sample is drawn independently: one draw of n·B is n batches of B.
-            samples = self.replay_buffer.sample(n_batches * batch_size, env=self._vec_normalize_env)
-            discounts = (
-                samples.discounts if samples.discounts is not None else th.full_like(samples.rewards, self.gamma)
+            observations, actions, next_observations, rewards, dones, discounts = self._sample_numpy(
+                n_batches * batch_size
             )
-            arrays = (
-                self._flat_observations(_as_numpy(samples.observations)),
-                samples.actions.numpy(),
-                self._flat_observations(_as_numpy(samples.next_observations)),
-                samples.rewards.numpy(),
-                samples.dones.numpy(),
-                discounts.numpy(),
+            fields = (
+                self._observation_parts(observations),
+                [actions],
+                self._observation_parts(next_observations),
+                [rewards],
+                [dones],
+                [discounts],
             )
             # NumPy arrays go to the jitted call as they are: its C++ dispatch moves them, where jnp.asarray would
             # dispatch a conversion per array from Python.
-            chunks = [stacked_chunk(array, n_batches, batch_size) for array in arrays]
+            chunks = [stacked_chunk(parts, n_batches, batch_size) for parts in fields]
             yield first, n_batches, SACBatch(*cast(list[jax.Array], chunks))
 
 
-def stacked_chunk(array: np.ndarray, n_batches: int, batch_size: int) -> np.ndarray:
-    """``n_batches · batch_size`` rows as the first of ``SAMPLE_CHUNK`` float32 batches, shape ``(64, batch, dim)``."""
-    chunk = np.empty((SAMPLE_CHUNK, batch_size, array.shape[-1]), dtype=np.float32)
-    chunk[:n_batches] = array.reshape(n_batches, batch_size, -1)
+def stacked_chunk(parts: Sequence[np.ndarray], n_batches: int, batch_size: int) -> np.ndarray:
+    """
+    The parts' columns side by side (one copy), their ``n_batches · batch_size`` rows as the first of
+    ``SAMPLE_CHUNK`` float32 batches.
+
+    :param parts: arrays of ``n_batches · batch_size`` rows each
+    :param n_batches: batches drawn
+    :param batch_size: rows per batch
+    :return: shape ``(SAMPLE_CHUNK, batch_size, total columns)``; the batches past the drawn ones are left unset
+    """
+    rows = n_batches * batch_size
+    columns = [part.reshape(rows, -1) for part in parts]
+    chunk = np.empty((SAMPLE_CHUNK, batch_size, sum(column.shape[1] for column in columns)), dtype=np.float32)
+    np.concatenate(columns, axis=1, out=chunk[:n_batches].reshape(rows, -1), casting="same_kind")
     return chunk
 
 

@@ -2,7 +2,13 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from sb3_hits.buffers import TIME_LEFT_KEY, HierarchicalReplayBuffer, HindsightSampling, normalized_time_left
+from sb3_hits.buffers import (
+    TIME_LEFT_KEY,
+    HierarchicalReplayBuffer,
+    HindsightSampling,
+    normalized_time_left,
+    rows_at,
+)
 
 DELTA_T_MAX = 10.0
 
@@ -545,3 +551,13 @@ def test_a_pickled_buffer_that_is_not_full_stores_its_written_rows_and_loads_bac
     add_segment(restored, np.array([0.4, 0.9]))
     assert restored.pos == 7 and restored.ep_length[5:7, 0].tolist() == [2, 2]
     assert restored.sample(8).observations["observation"].shape == (8, 1)
+
+
+def test_rows_at_gathers_what_fancy_indexing_gathers() -> None:
+    array = np.arange(5 * 1 * 3, dtype=np.float32).reshape(5, 1, 3)
+    np.testing.assert_array_equal(rows_at(array, np.array([4, 0, 4])), [[12, 13, 14], [0, 1, 2], [12, 13, 14]])
+    flags = np.array([[True], [False], [True], [False], [False]])
+    np.testing.assert_array_equal(rows_at(flags, np.array([[0, 1], [2, 3]])), [[True, False], [True, False]])
+    gathered = rows_at(array, np.array([1]))
+    gathered[0, 0] = -1.0  # a new array: the buffer is untouched
+    assert array[1, 0, 0] == 3.0

@@ -447,20 +447,37 @@ def test_zoo_entries_choose_the_learner_and_check_its_keys() -> None:
 
 
 def test_the_acting_benchmark_times_two_paths_that_give_the_same_action() -> None:
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchmarks"))
-    import acting_speed
-
+    level_speed = _level_speed_benchmark()
     learner = JaxSAC("MultiInputPolicy", _spaces_env(), seed=6)
     observation = {key: np.full((1, *space.shape), 0.5, np.float32) for key, space in OBSERVATION_SPACE.spaces.items()}
-    compiled = jax.jit(partial(acting_speed.compiled_act, actor_def=learner._actor_def))
-    actions, _ = compiled(
-        learner.policy.actor_state.params,
-        learner._flat_observations(observation),
-        jax.random.PRNGKey(0),
-        np.array([True]),
-    )
+    compiled = jax.jit(partial(level_speed.compiled_act, actor_def=learner._actor_def))
+    flat = learner._flat_observations(observation)
+    actions, _ = compiled(learner.policy.actor_state.params, flat, jax.random.PRNGKey(0), np.array([True]))
     np.testing.assert_allclose(learner.act_numpy(observation, True), np.asarray(actions), atol=1e-6)
-    calls = acting_speed.level_calls(learner, deterministic=False)
-    assert set(calls) == {"numpy", "compiled"}
-    times = acting_speed.best_microseconds(calls, n_calls=3, rounds=2)
+    calls = level_speed.level_calls(learner, deterministic=False)
+    times = level_speed.best_microseconds(calls, n_calls=3, rounds=2)
     assert set(times) == {"numpy", "compiled"} and all(0.0 < value < 1e6 for value in times.values())
+
+
+def test_the_sampling_benchmark_times_two_gathers_that_give_the_same_chunk() -> None:
+    level_speed = _level_speed_benchmark()
+    learner = _hits().levels[0]
+    level_speed.fill_buffer(learner, n_transitions=600, episode_length=50)
+    assert learner.replay_buffer.size() == 600
+    chunks = []
+    for gather in (None, level_speed.fancy_rows_at):
+        np.random.seed(3)
+        if gather is None:
+            chunks.append(next(iter(learner._replay_chunks(2, 32)))[2])
+        else:
+            with level_speed.gathering_with(gather):
+                chunks.append(next(iter(learner._replay_chunks(2, 32)))[2])
+    for taken, fancy in zip(*chunks):
+        np.testing.assert_array_equal(np.asarray(taken)[:2], np.asarray(fancy)[:2])
+
+
+def _level_speed_benchmark() -> Any:
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "benchmarks"))
+    import level_speed
+
+    return level_speed
