@@ -445,7 +445,7 @@ class NumpyActor:
 
     def gaussian(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and clamped log-std of the Gaussian before the tanh, shape ``(batch, action_dim)`` each."""
-        features = observations
+        features = observations.reshape(len(observations), -1)
         for kernel, bias in self.hidden:
             features = self.activation(features @ kernel + bias)
         mean = features @ self.mean_layer[0] + self.mean_layer[1]
@@ -832,7 +832,33 @@ class JaxSAC(SbxSAC):
         :param deterministic: per row (or for all), the mean action instead of a sample
         :return: actions, shape ``(batch, action_dim)``
         """
-        mean, log_std = self._current_numpy_actor().gaussian(self._flat_observations(observations))
+        return self._flat_actions(self._flat_observations(observations), deterministic)
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        SB3's ``predict`` (the action in the env's range, batched or not), computed in NumPy as :meth:`act_numpy`
+        is: SBX's policy would spend a compiled call and a key split on every env step of SAC's rollouts.
+
+        :param observation: the observation (a Dict of arrays, or an array), with or without a batch axis
+        :param state: unused (no recurrent state), returned as given
+        :param episode_start: unused
+        :param deterministic: the mean action instead of a sample
+        :return: the actions and ``state``
+        """
+        flat, vectorized = self.policy.prepare_obs(observation)
+        squashed = self._flat_actions(np.asarray(flat, dtype=np.float32), deterministic)
+        actions = self.policy.unscale_action(np.clip(squashed, -1.0, 1.0)).reshape((-1, *self.action_space.shape))
+        return (actions if vectorized else actions.squeeze(axis=0)), state
+
+    def _flat_actions(self, flat_observations: np.ndarray, deterministic: np.ndarray | bool) -> np.ndarray:
+        """:meth:`act_numpy` on flat float32 observations."""
+        mean, log_std = self._current_numpy_actor().gaussian(flat_observations)
         # Only sampled rows take noise: evaluating does not move the training stream.
         sampled_rows = ~np.broadcast_to(np.asarray(deterministic, dtype=bool), (len(mean),))
         if sampled_rows.all():

@@ -345,6 +345,29 @@ def test_sampled_rows_take_the_stream_noise_and_deterministic_rows_none() -> Non
     assert learner._action_noise.used == used + 4
 
 
+def test_predict_acts_in_numpy_as_sbx_policy_does_in_the_env_range() -> None:
+    action_space = spaces.Box(np.array([0.0, -4.0], np.float32), np.array([2.0, 4.0], np.float32))
+    env = DummyVecEnv([lambda: SpacesEnv(OBSERVATION_SPACE, action_space)])
+    learner = JaxSAC("MultiInputPolicy", env, seed=8)
+    generator = np.random.default_rng(2)
+    batch = {
+        key: generator.normal(size=(3, *space.shape)).astype(np.float32)
+        for key, space in OBSERVATION_SPACE.spaces.items()
+    }
+    single = {key: value[0] for key, value in batch.items()}
+    expected, _ = learner.policy.predict(batch, deterministic=True)  # SBX's compiled path
+    actions, state = learner.predict(batch, deterministic=True)
+    np.testing.assert_allclose(actions, expected, atol=1e-5)
+    assert state is None and actions.shape == (3, 2)
+    np.testing.assert_allclose(learner.predict(single, deterministic=True)[0], expected[0], atol=1e-5)
+
+    used = learner._action_noise.used
+    sampled, _ = learner.predict(batch, deterministic=False)
+    assert learner._action_noise.used == used + 6
+    assert np.all(sampled >= action_space.low) and np.all(sampled <= action_space.high)
+    assert not np.allclose(sampled, expected)
+
+
 def test_saved_models_resume_the_noise_and_older_ones_load_without_it(tmp_path: Any) -> None:
     learner = JaxSAC("MultiInputPolicy", _spaces_env(), seed=4)
     observations = {key: np.zeros((3, *space.shape), np.float32) for key, space in OBSERVATION_SPACE.spaces.items()}
