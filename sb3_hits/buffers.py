@@ -131,7 +131,7 @@ def rows_at(array: np.ndarray, positions: np.ndarray) -> np.ndarray:
     ``array[positions, 0]`` of a buffer array of shape ``(buffer_size, 1, ...)``, as a new array.
 
     ``np.take`` on the env axis's view gathers the same rows several times faster than fancy indexing does on
-    buffers of millions of rows (``benchmarks/throughput.py``'s sampling share).
+    buffers of millions of rows (``benchmarks/level_speed.py``).
 
     :param array: the buffer array
     :param positions: buffer positions, of any shape

@@ -425,8 +425,8 @@ class NumpyActor:
     """
     :class:`GaussianActor`'s forward pass in NumPy, on a copy of its weights.
 
-    The hierarchies act one env step at a time: a jitted call costs 60–200 µs of dispatch there, this forward
-    pass tens of µs.
+    The hierarchies act one env step at a time, and at one row a compiled call's dispatch costs more than this
+    forward pass (``benchmarks/level_speed.py``).
 
     :param params: the actor's flax variables
     :param actor_def: its module (layer count, activation, log-std range)
