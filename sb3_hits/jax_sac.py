@@ -502,7 +502,7 @@ class ActionNoiseStream:
             pieces.append(self._block[self.used : self.used + taken])
             self.used += taken
             needed -= taken
-        return np.concatenate(pieces).reshape(shape) if pieces else np.zeros(shape, dtype=np.float32)
+        return np.concatenate(pieces).reshape(shape)
 
 
 # JAX's events of one compilation: tracing, lowering to MLIR, and XLA's compile.
